@@ -1,0 +1,13 @@
+# Primary config of `python -m dynfly.evaluate ckpt_path=...`: the closed-loop test of any dynfly checkpoint.
+# The model and its data source are rebuilt from the config stored inside the checkpoint; `data` here overrides it.
+defaults:
+  - rollout: default
+  - paths: default
+  - hydra: default
+  - _self_
+
+task_name: evaluate
+seed: 0
+ckpt_path: ???
+policy: model
+data: null

@@ -1,0 +1,12 @@
+# @package _global_
+# The embedded default on a 2-core CPU: a small Spline-DiT and front-end, a short schedule.
+# `make train` (python -m dynfly.train +experiment=base_dyn) finishes within ~10 minutes with these.
+size:
+  hidden_dim: 128
+  depth: 3
+  heads: 4
+  context_dim: 128
+data:
+  batch_size: 64
+trainer:
+  max_epochs: 8

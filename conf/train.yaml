@@ -1,0 +1,37 @@
+# Primary config of `python -m dynfly.train`. Pick a paper variant with `+experiment=NAME`
+# (experiment is deliberately not in this defaults list), a size with `scale=cpu|paper`, a smoke run with `debug=fast`.
+defaults:
+  - data: embedded
+  - front_end: oracle
+  - head: spline_dit
+  - loss: dyn
+  - optim: adamw
+  - scheduler: none
+  - trainer: default
+  - logger: csv
+  - callbacks: default
+  - paths: default
+  - hydra: default
+  - rollout: default
+  - scale: cpu
+  - _self_
+  - debug: null
+
+task_name: train
+seed: 0
+# T: waypoints per prediction (1 m apart). Data and heads read it from here.
+horizon: 7
+# Optional path of a checkpoint to resume training from (restores weights, optimizer and step count).
+ckpt_path: null
+# What flies in the closed loop: `model` (the trained front-end + head) or `expert` (the reference path,
+# the tables' Human row; no training).
+policy: model
+# Run the closed-loop test of the final checkpoint after training (needs a source with a world).
+closed_loop: true
+
+# Model sizes; set by the `scale` group (heads and front-ends interpolate these).
+size:
+  hidden_dim: 512
+  depth: 6
+  heads: 8
+  context_dim: 256

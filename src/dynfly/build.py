@@ -1,0 +1,112 @@
+"""Config -> objects: the one place that turns a composed Hydra config into a datamodule, front-end, head and module.
+
+Entry points (train, evaluate, export, the MotionLayer) all build through here, so a plugin head is checked and a
+bad option is reported the same way everywhere.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from hydra.errors import InstantiationException
+from hydra.utils import instantiate
+from omegaconf import DictConfig, OmegaConf
+
+from dynfly.errors import ConfigError
+from dynfly.front_ends.base import FrontEnd
+from dynfly.heads.base import TrajectoryHead
+
+
+def _instantiate(node: DictConfig, what: str, **kwargs: Any) -> Any:
+    """``instantiate`` with an error that names the config group, its ``_target_`` and, for plugins, the file."""
+    target = node.get("_target_", "<no _target_>")
+    try:
+        return instantiate(node, **kwargs)
+    except InstantiationException as exc:
+        from dynfly.plugins import PluginError, origin_of
+
+        origin = origin_of(str(target))
+        cause = exc.__cause__ or exc
+        if origin != "built-in":
+            raise PluginError(f"{what} {target!r} from {origin}: {cause}") from exc
+        raise ConfigError(f"{what}: cannot build {target!r}: {cause}") from exc
+
+
+def check_config(cfg: DictConfig) -> None:
+    """Cross-setting checks Hydra cannot express (horizon agreement between data and head)."""
+    horizon = cfg.get("horizon")
+    if horizon is None or int(horizon) < 2:
+        raise ConfigError(f"horizon must be an integer >= 2 (a trajectory needs two points), got {horizon!r}")
+    head_h = OmegaConf.select(cfg, "head.horizon")
+    data_h = OmegaConf.select(cfg, "data.horizon")
+    if head_h is not None and data_h is not None and int(head_h) != int(data_h):
+        raise ConfigError(f"head.horizon={head_h} differs from data.horizon={data_h}; set the top-level `horizon`")
+
+
+def build_front_end(cfg: DictConfig) -> FrontEnd:
+    front_end = _instantiate(cfg.front_end, "front_end")
+    if not isinstance(front_end, FrontEnd):
+        from dynfly.plugins import PluginError, origin_of
+
+        target = cfg.front_end.get("_target_")
+        raise PluginError(f"front_end {target!r} from {origin_of(str(target))}: is not a dynfly FrontEnd subclass")
+    return front_end
+
+
+def build_head(cfg: DictConfig) -> TrajectoryHead:
+    from dynfly.plugins import check_head, origin_of
+
+    dyn_loss = _instantiate(cfg.loss, "loss")
+    head = _instantiate(cfg.head, "head", dyn_loss=dyn_loss)
+    target = str(cfg.head.get("_target_"))
+    origin = origin_of(target)
+    if origin != "built-in":
+        check_head(head, context_dim=int(cfg.front_end.context_dim), horizon=int(cfg.horizon), origin=origin)
+    return head
+
+
+def build_datamodule(cfg: DictConfig):
+    return _instantiate(cfg.data, "data")
+
+
+def build_module(cfg: DictConfig):
+    """The :class:`~dynfly.module.MotionModule` of a config, with the resolved config stored for checkpoints."""
+    from dynfly.module import MotionModule
+
+    check_config(cfg)
+    front_end = build_front_end(cfg)
+    head = build_head(cfg)
+    optimizer = instantiate(cfg.optim)
+    scheduler_cfg = OmegaConf.to_container(cfg.get("scheduler") or {}, resolve=True)
+    interval = scheduler_cfg.pop("interval", "step") if scheduler_cfg else "step"
+    scheduler = instantiate(scheduler_cfg) if scheduler_cfg else None
+    return MotionModule(
+        front_end=front_end,
+        head=head,
+        optimizer=optimizer,
+        scheduler=scheduler,
+        scheduler_interval=interval,
+        detach_target=bool(cfg.front_end.get("detach_target", True)),
+        eval_steps=cfg.eval.get("steps"),
+        config=resolved_config(cfg),
+    )
+
+
+def resolved_config(cfg: DictConfig) -> dict:
+    """The config as a plain dict, interpolations resolved, ``hydra`` dropped (stored in every checkpoint).
+
+    A node that cannot resolve outside a Hydra run (``paths.output_dir`` under the compose API) is kept unresolved.
+    """
+    out: dict = {}
+    for key in cfg:
+        if key == "hydra":
+            continue
+        node = cfg[key]
+        if not OmegaConf.is_config(node):
+            out[key] = node
+            continue
+        try:
+            out[key] = OmegaConf.to_container(node, resolve=True)
+        except Exception:  # noqa: BLE001 - e.g. ${hydra:...} without a Hydra run
+            out[key] = OmegaConf.to_container(node, resolve=False)
+    return out

@@ -1,0 +1,154 @@
+"""The episode record every data source produces (embedded world, OpenUAV) and the samples cut from it."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from dynfly.data import schema
+from dynfly.data.text import tokenize
+from dynfly.geometry import world_to_body
+
+EASY_MAX_LENGTH = 250.0  # metres of reference path; longer is "hard" (OpenUAV's rule)
+
+
+@dataclass
+class Episode:
+    """One navigation episode, world frame NED metres.
+
+    reference:   ``[N, 3]`` float64 positions at every log frame (~1 m apart); the expert's path.
+    orientation: ``[N, 4]`` float64 quaternions [x, y, z, w] at every log frame.
+    image_index: ``[F]`` int64 log-frame index of each image frame (every 5th log frame).
+    depth:       ``[F, V, H, W]`` uint8 depth views at the image frames (metres * 2.55), or None.
+    semantic:    ``[F, V, H, W]`` uint8 class ids at the image frames, or None.
+    """
+
+    episode_id: str
+    map_name: str
+    instruction: str
+    object_category: str
+    target_position: np.ndarray
+    reference: np.ndarray
+    orientation: np.ndarray
+    image_index: np.ndarray
+    depth: np.ndarray | None = None
+    semantic: np.ndarray | None = None
+    source: str = ""  # where it was read from (a file path for real data), for error messages
+    extras: dict = field(default_factory=dict)
+
+    @property
+    def length(self) -> float:
+        """Reference path length in metres (sum of |dp| over the log frames)."""
+        return float(np.linalg.norm(np.diff(self.reference, axis=0), axis=-1).sum())
+
+    @property
+    def difficulty(self) -> str:
+        return "easy" if self.length <= EASY_MAX_LENGTH else "hard"
+
+    @property
+    def n_frames(self) -> int:
+        return int(len(self.image_index))
+
+
+def expert_waypoints(reference: np.ndarray, log_index: int, horizon: int) -> np.ndarray:
+    """World ``[T, 3]``: the reference points after ``log_index``, padded with the last point past the end."""
+    idx = np.minimum(np.arange(log_index + 1, log_index + 1 + horizon), len(reference) - 1)
+    return reference[idx]
+
+
+def make_observation(
+    position: np.ndarray,
+    quat: np.ndarray,
+    depth_u8: np.ndarray | None,
+    semantic: np.ndarray | None,
+    past_positions: np.ndarray,
+    past_depth_u8: np.ndarray | None,
+    instruction_ids: np.ndarray,
+    history: int,
+) -> dict[str, np.ndarray]:
+    """The observation keys of :mod:`dynfly.data.schema` for one pose.
+
+    position ``[3]`` and quat ``[4]`` world; depth_u8 / semantic ``[V, H, W]`` (None: zero views of size 1);
+    past_positions ``[k, 3]`` world, oldest first (k may be 0); past_depth_u8 ``[k, V, H, W]`` or None.
+    Only the last ``history`` past entries are kept; missing ones are zero with ``history_mask`` False.
+    """
+    if depth_u8 is None:
+        depth_u8 = np.zeros((len(schema.VIEWS), 1, 1), np.uint8)
+    if semantic is None:
+        semantic = np.zeros_like(depth_u8)
+    views_shape = depth_u8.shape
+    k = min(len(past_positions), history)
+    hist = np.zeros((history, 3), np.float32)
+    mask = np.zeros(history, bool)
+    hist_depth = np.zeros((history, *views_shape), np.float32)
+    if k > 0:
+        hist[history - k :] = world_to_body(past_positions[-k:], position, quat)
+        mask[history - k :] = True
+        if past_depth_u8 is not None:
+            hist_depth[history - k :] = past_depth_u8[-k:] / schema.DEPTH_UINT8_SCALE
+    return {
+        schema.DEPTH: depth_u8.astype(np.float32) / schema.DEPTH_UINT8_SCALE,
+        schema.SEMANTIC: semantic.astype(np.int64),
+        schema.HISTORY: hist,
+        schema.HISTORY_MASK: mask,
+        schema.HISTORY_DEPTH: hist_depth,
+        schema.INSTRUCTION: instruction_ids,
+        schema.POSE: np.concatenate([position, quat]).astype(np.float32),
+    }
+
+
+def make_sample(episode: Episode, frame: int, horizon: int, history: int, instruction_ids: np.ndarray) -> dict:
+    """The full sample (observation + expert) of ``episode`` at image frame ``frame``."""
+    i = int(episode.image_index[frame])
+    position, quat = episode.reference[i], episode.orientation[i]
+    past = episode.image_index[max(0, frame - history) : frame]
+    depth = episode.depth
+    obs = make_observation(
+        position,
+        quat,
+        None if depth is None else depth[frame],
+        None if episode.semantic is None else episode.semantic[frame],
+        episode.reference[past],
+        None if depth is None else depth[max(0, frame - history) : frame],
+        instruction_ids,
+        history,
+    )
+    waypoints = world_to_body(expert_waypoints(episode.reference, i, horizon), position, quat).astype(np.float32)
+    obs[schema.WAYPOINTS] = waypoints
+    obs[schema.TARGET] = waypoints[schema.anchor_index(horizon)].copy()
+    obs[schema.FRAME] = np.int64(frame)
+    return obs
+
+
+class EpisodeDataset:
+    """Map-style dataset of one sample per (episode, image frame); collate with torch's default collate.
+
+    ``frames``: optional explicit list of ``(episode_index, frame)`` pairs (e.g. OpenUAV split files);
+    by default every image frame of every episode except the last (which has no future).
+    """
+
+    def __init__(
+        self,
+        episodes: list[Episode],
+        horizon: int = 7,
+        history: int = 4,
+        instruction_length: int = 48,
+        vocab: int = 1024,
+        frames: list[tuple[int, int]] | None = None,
+    ) -> None:
+        self.episodes = episodes
+        self.horizon, self.history = horizon, history
+        self._ids = [tokenize(e.instruction, instruction_length, vocab) for e in episodes]
+        if frames is None:
+            frames = [(e, f) for e, ep in enumerate(episodes) for f in range(max(ep.n_frames - 1, 1))]
+        self.frames = frames
+
+    def __len__(self) -> int:
+        return len(self.frames)
+
+    def __getitem__(self, index: int) -> dict:
+        e, f = self.frames[index]
+        sample = make_sample(self.episodes[e], f, self.horizon, self.history, self._ids[e])
+        sample[schema.EPISODE] = np.int64(e)
+        return sample

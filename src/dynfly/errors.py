@@ -1,0 +1,11 @@
+"""Exceptions dynfly raises for bad input; each message names the setting, file or field and the value."""
+
+from __future__ import annotations
+
+
+class ConfigError(ValueError):
+    """A configuration value that cannot work (names the key, the value and why)."""
+
+
+class NonFiniteError(FloatingPointError):
+    """A NaN or Inf in a batch or a loss term (names the step, the key or term, and where it came from)."""

@@ -1,0 +1,76 @@
+"""``python -m dynfly.evaluate ckpt_path=PATH [eval.*=...]``: the closed-loop test of any dynfly checkpoint.
+
+The front-end, head and data source are rebuilt from the resolved config stored inside the checkpoint
+(``data=...`` on the command line replaces the stored data config). Results go to ``metrics.json`` in the run dir.
+"""
+
+from __future__ import annotations
+
+import logging
+import warnings
+from pathlib import Path
+from typing import Any
+
+import hydra
+import torch
+from omegaconf import DictConfig, OmegaConf
+
+from dynfly.errors import ConfigError
+
+log = logging.getLogger(__name__)
+warnings.filterwarnings("ignore", message=".*LeafSpec.*", category=FutureWarning)
+
+
+def load_run_config(ckpt_path: str | Path) -> tuple[DictConfig, dict]:
+    """The stored run config and the raw checkpoint of ``ckpt_path`` (clear errors for non-dynfly files)."""
+    path = Path(ckpt_path)
+    if not path.is_file():
+        raise ConfigError(f"ckpt_path: no checkpoint file at {str(path)!r}")
+    checkpoint = torch.load(path, map_location="cpu", weights_only=False)
+    if "dynfly_config" not in checkpoint or "state_dict" not in checkpoint:
+        raise ConfigError(f"ckpt_path: {str(path)!r} is not a dynfly checkpoint (no 'dynfly_config' / 'state_dict')")
+    return OmegaConf.create(checkpoint["dynfly_config"]), checkpoint
+
+
+def evaluate(cfg: DictConfig) -> dict[str, Any]:
+    import lightning.pytorch as pl
+
+    from dynfly.build import build_datamodule, build_module
+    from dynfly.closed_loop import expert_policy, module_policy, run_closed_loop
+    from dynfly.run_info import git_revision, write_metrics
+    from dynfly.train import output_dir
+
+    run_cfg, checkpoint = load_run_config(cfg.ckpt_path)
+    if cfg.get("data") is not None:
+        run_cfg.data = cfg.data
+    module = build_module(run_cfg)
+    module.load_state_dict(checkpoint["state_dict"])
+    datamodule = build_datamodule(run_cfg)
+    out = output_dir(cfg)
+    pl.seed_everything(int(cfg.seed), workers=True)
+    policy = expert_policy if cfg.policy == "expert" else module_policy(module, cfg.eval.get("steps"))
+    closed = run_closed_loop(
+        datamodule.source, policy, cfg.eval, int(run_cfg.horizon), int(datamodule.history), out
+    )
+    metrics = {
+        "status": "ok",
+        "task_name": cfg.task_name,
+        "seed": int(cfg.seed),
+        "ckpt_path": str(cfg.ckpt_path),
+        "global_step": int(checkpoint.get("global_step", 0)),
+        "options": run_cfg.get("options", {}),
+        "git_revision": git_revision(),
+        "closed_loop": closed,
+    }
+    write_metrics(out / "metrics.json", **metrics)
+    log.info("metrics written to %s", out / "metrics.json")
+    return metrics
+
+
+@hydra.main(version_base="1.3", config_path="conf", config_name="eval")
+def main(cfg: DictConfig) -> None:
+    evaluate(cfg)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,59 @@
+"""The trajectory-head contract every head (built-in or plugin) keeps.
+
+A head turns an :class:`~dynfly.types.Intent` (context ``[B, D]`` or ``[B, M, D]``, local target ``[B, 3]``)
+into the next ``horizon`` waypoints ``[B, T, 3]`` in the current body frame (x forward, y right, z down, metres).
+"""
+
+from __future__ import annotations
+
+from torch import Tensor, nn
+
+from dynfly.types import Intent
+
+
+class TrajectoryHead(nn.Module):
+    """Base class of every trajectory head.
+
+    Subclasses set ``self.horizon`` (T) and implement :meth:`loss` and :meth:`generate`.
+    ``loss`` returns a dict of named scalar terms; the key ``"loss"`` holds the weighted sum that is optimised.
+    ``generate`` must be deterministic given ``noise`` (heads without noise ignore it).
+    """
+
+    horizon: int
+    #: heads with no trainable parameters (``fixed``, ``random``) set this to False; training is skipped for them.
+    trainable: bool = True
+
+    def loss(self, intent: Intent, expert: Tensor) -> dict[str, Tensor]:
+        """Named loss terms for expert waypoints ``expert`` ``[B, T, 3]``; ``"loss"`` is their weighted sum."""
+        raise NotImplementedError
+
+    def generate(self, intent: Intent, *, steps: int | None = None, noise: Tensor | None = None) -> Tensor:
+        """Waypoints ``[B, T, 3]`` in the body frame. ``steps``: sampler steps (flow heads); ``noise``: initial state."""
+        raise NotImplementedError
+
+
+def pool_context(context: Tensor) -> Tensor:
+    """``[B, M, D]`` tokens -> ``[B, D]`` mean; a ``[B, D]`` embedding is returned as is."""
+    return context.mean(dim=1) if context.dim() == 3 else context
+
+
+def head_inputs(intent: Intent, context_dim: int) -> tuple[Tensor, Tensor]:
+    """The pooled context ``[B, D]`` and the target ``[B, 3]`` of ``intent``, checked against ``context_dim``."""
+    context = pool_context(intent.context)
+    if context.dim() != 2 or context.shape[-1] != context_dim:
+        raise ValueError(
+            f"head: intent.context has shape {tuple(intent.context.shape)}, expected [B, {context_dim}] or "
+            f"[B, M, {context_dim}] (head.context_dim={context_dim}; check front_end.context_dim)"
+        )
+    target = intent.target
+    if target.shape != (context.shape[0], 3):
+        raise ValueError(f"head: intent.target must be [B, 3] = {(context.shape[0], 3)}, got {tuple(target.shape)}")
+    return context, target
+
+
+def check_expert(expert: Tensor, horizon: int) -> None:
+    """Raise a clear error unless the expert waypoints are ``[B, horizon, 3]``."""
+    if expert.dim() != 3 or expert.shape[1:] != (horizon, 3):
+        raise ValueError(
+            f"head: expert waypoints must be [B, {horizon}, 3] (horizon={horizon}), got {tuple(expert.shape)}"
+        )

@@ -1,0 +1,131 @@
+"""The LightningModule: a front-end and a trajectory head trained together (or the head alone on a frozen front-end).
+
+Batches are dicts of :mod:`dynfly.data.schema`; waypoints are ``[B, T, 3]`` in the current body frame, metres.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import lightning.pytorch as pl
+import torch
+from torch import Tensor
+
+from dynfly.data import schema
+from dynfly.errors import NonFiniteError
+from dynfly.front_ends.base import FrontEnd
+from dynfly.heads.base import TrajectoryHead
+from dynfly.metrics.open_loop import OpenLoopError
+from dynfly.metrics.quality import TrajectoryQuality
+from dynfly.types import Intent
+
+
+class MotionModule(pl.LightningModule):
+    """front_end (observations -> Intent) + head (Intent -> waypoints), optimised with ``optimizer``.
+
+    optimizer: a partial ``torch.optim`` constructor taking the parameters; scheduler: an optional partial
+    ``lr_scheduler`` constructor (``T_max=None`` is filled with the run's total steps), stepped every ``step`` or
+    ``epoch`` (``scheduler_interval``). ``detach_target``: the head is conditioned on the front-end's target without
+    gradients flowing back into the front-end. ``config``: the resolved run config, stored in every checkpoint.
+    """
+
+    def __init__(
+        self,
+        front_end: FrontEnd,
+        head: TrajectoryHead,
+        optimizer: Callable[..., torch.optim.Optimizer] | None = None,
+        scheduler: Callable[..., Any] | None = None,
+        scheduler_interval: str = "step",
+        detach_target: bool = True,
+        eval_steps: int | None = None,
+        config: dict | None = None,
+    ) -> None:
+        super().__init__()
+        self.front_end, self.head = front_end, head
+        self.front_end.apply_freeze()
+        self.optimizer_factory, self.scheduler_factory = optimizer, scheduler
+        self.scheduler_interval = scheduler_interval
+        self.detach_target, self.eval_steps = detach_target, eval_steps
+        self.config = config or {}
+        self.val_error = OpenLoopError()
+        self.val_quality = TrajectoryQuality()
+
+    # ----------------------------------------------------------------------------------------------- inference
+    def intent(self, batch: dict[str, Tensor]) -> Intent:
+        return self.front_end(batch)
+
+    def plan(self, batch: dict[str, Tensor], steps: int | None = None, noise: Tensor | None = None) -> Tensor:
+        """Waypoints ``[B, T, 3]`` (body frame) for an observation batch: front-end, then the head's sampler."""
+        intent = self.front_end(batch)
+        return self.head.generate(intent, steps=steps or self.eval_steps, noise=noise)
+
+    # ------------------------------------------------------------------------------------------------ training
+    def _check_batch(self, batch: dict[str, Tensor]) -> None:
+        for key, value in batch.items():
+            if torch.is_tensor(value) and value.is_floating_point() and not torch.isfinite(value).all():
+                bad = (~torch.isfinite(value)).flatten(1).any(1).nonzero().flatten()
+                i = int(bad[0])
+                where = ""
+                if schema.EPISODE in batch and schema.FRAME in batch:
+                    where = f" (episode {int(batch[schema.EPISODE][i])}, frame {int(batch[schema.FRAME][i])})"
+                raise NonFiniteError(
+                    f"step {self.global_step}: batch field {key!r} has NaN/Inf in sample {i} of the batch{where}"
+                )
+
+    def _losses(self, batch: dict[str, Tensor]) -> dict[str, Tensor]:
+        intent = self.front_end(batch)
+        front_terms = {f"front_end/{k}": v for k, v in self.front_end.loss(intent, batch).items()}
+        head_intent = intent.detached_target() if self.detach_target else intent
+        terms = dict(self.head.loss(head_intent, batch[schema.WAYPOINTS]))
+        terms.update(front_terms)
+        terms["loss"] = terms["loss"] + sum(front_terms.values(), torch.zeros((), device=terms["loss"].device))
+        return terms
+
+    def _check_terms(self, terms: dict[str, Tensor]) -> None:
+        finite = torch.stack([torch.isfinite(v.detach()).all() for v in terms.values()])
+        if not bool(finite.all()):
+            bad = [k for k, ok in zip(terms, finite.tolist()) if not ok]
+            values = ", ".join(f"{k}={float(terms[k].detach()):.4g}" for k in bad)
+            raise NonFiniteError(f"step {self.global_step}: non-finite loss term(s) {values}; training stopped")
+
+    def training_step(self, batch: dict[str, Tensor], batch_idx: int) -> Tensor:
+        self._check_batch(batch)
+        terms = self._losses(batch)
+        self._check_terms(terms)
+        size = batch[schema.TARGET].shape[0]
+        self.log_dict({f"train/{k}": v.detach() for k, v in terms.items()}, batch_size=size)
+        self.log("train/loss", terms["loss"].detach(), prog_bar=True, batch_size=size)
+        return terms["loss"]
+
+    def validation_step(self, batch: dict[str, Tensor], batch_idx: int) -> None:
+        size = batch[schema.TARGET].shape[0]
+        if self.head.trainable:
+            terms = self._losses(batch)
+            self.log_dict({f"val/{k}": v for k, v in terms.items()}, batch_size=size)
+        pred = self.plan(batch)
+        self.val_error.update(pred, batch[schema.WAYPOINTS])
+        self.val_quality.update(pred)
+
+    def on_validation_epoch_end(self) -> None:
+        self.log_dict({f"val/{k}": v for k, v in self.val_error.compute().items()}, prog_bar=True)
+        self.log_dict({f"val/{k}": v for k, v in self.val_quality.compute().items()})
+        self.val_error.reset()
+        self.val_quality.reset()
+
+    def configure_optimizers(self) -> Any:
+        params = [p for p in self.parameters() if p.requires_grad]
+        if not params:
+            raise ValueError("nothing to train: the head has no parameters and the front-end is frozen")
+        optimizer = self.optimizer_factory(params)
+        if self.scheduler_factory is None:
+            return optimizer
+        kwargs = {}
+        keywords = getattr(self.scheduler_factory, "keywords", {})
+        if "T_max" in keywords and keywords["T_max"] is None:
+            kwargs["T_max"] = max(1, int(self.trainer.estimated_stepping_batches))
+        scheduler = self.scheduler_factory(optimizer, **kwargs)
+        return {"optimizer": optimizer, "lr_scheduler": {"scheduler": scheduler, "interval": self.scheduler_interval}}
+
+    def on_save_checkpoint(self, checkpoint: dict[str, Any]) -> None:
+        checkpoint["dynfly_config"] = self.config

@@ -1,0 +1,123 @@
+"""``python -m dynfly.train +experiment=NAME [overrides]``: train a motion layer, then test it closed loop.
+
+Writes into the Hydra run dir: checkpoints (with the resolved config inside), logger files, closed-loop plots and
+``metrics.json`` (open- and closed-loop metrics, the chosen options, seed, git revision).
+"""
+
+from __future__ import annotations
+
+import logging
+import warnings
+from pathlib import Path
+from typing import Any
+
+import hydra
+import torch
+from omegaconf import DictConfig
+
+from dynfly.errors import ConfigError
+
+log = logging.getLogger(__name__)
+warnings.filterwarnings("ignore", message=".*LeafSpec.*", category=FutureWarning)
+
+
+def instantiate_named(group: DictConfig | None) -> list[Any]:
+    """Instantiate a dict of named items (loggers, callbacks); ``null`` entries are switched off."""
+    from hydra.utils import instantiate
+
+    if not group:
+        return []
+    return [instantiate(node) for node in group.values() if node is not None and "_target_" in node]
+
+
+def output_dir(cfg: DictConfig) -> Path:
+    from hydra.core.hydra_config import HydraConfig
+
+    if HydraConfig.initialized():
+        return Path(HydraConfig.get().runtime.output_dir)
+    return Path(cfg.paths.output_dir)
+
+
+def train(cfg: DictConfig) -> dict[str, Any]:
+    """Fit (unless the head has nothing to learn or the policy is the expert), validate, test closed loop."""
+    import lightning.pytorch as pl
+    from hydra.utils import instantiate
+
+    from dynfly.build import build_datamodule, build_module
+    from dynfly.closed_loop import expert_policy, module_policy, run_closed_loop
+    from dynfly.run_info import git_revision, hydra_choices, write_metrics
+
+    if cfg.policy not in ("model", "expert"):
+        raise ConfigError(f"policy must be 'model' or 'expert', got {cfg.policy!r}")
+    out = output_dir(cfg)
+    pl.seed_everything(int(cfg.seed), workers=True)
+    datamodule = build_datamodule(cfg)
+    module = build_module(cfg)
+    loggers = instantiate_named(cfg.get("logger"))
+    callbacks = instantiate_named(cfg.get("callbacks"))
+    trainer: pl.Trainer = instantiate(cfg.trainer, logger=loggers or False, callbacks=callbacks)
+
+    checkpoint = None
+    fitted = cfg.policy == "model" and module.head.trainable
+    if fitted:
+        trainer.fit(module, datamodule=datamodule, ckpt_path=cfg.get("ckpt_path"))
+        checkpoint = _best_checkpoint(trainer)
+        if checkpoint:
+            state = torch.load(checkpoint, map_location="cpu", weights_only=False)["state_dict"]
+            module.load_state_dict(state)
+            log.info("closed-loop test uses checkpoint %s", checkpoint)
+    open_loop: dict[str, float] = {}
+    if cfg.policy == "model":
+        results = trainer.validate(module, datamodule=datamodule, verbose=False)
+        open_loop = {k.removeprefix("val/"): float(v) for k, v in (results[0] if results else {}).items()}
+
+    closed = {}
+    if cfg.closed_loop and trainer.is_global_zero:
+        pl.seed_everything(int(cfg.seed), workers=True)
+        policy = expert_policy if cfg.policy == "expert" else module_policy(module, cfg.eval.get("steps"))
+        closed = run_closed_loop(
+            datamodule.source, policy, cfg.eval, int(cfg.horizon), int(datamodule.history), out, loggers
+        )
+    metrics = {
+        "status": "ok",
+        "task_name": cfg.task_name,
+        "seed": int(cfg.seed),
+        "options": hydra_choices(),
+        "policy": cfg.policy,
+        "trained": fitted,
+        "global_step": int(trainer.global_step),
+        "checkpoint": checkpoint,
+        "git_revision": git_revision(),
+        "open_loop": open_loop,
+        "closed_loop": closed,
+    }
+    if trainer.is_global_zero:
+        write_metrics(out / "metrics.json", **metrics)
+        log.info("metrics written to %s", out / "metrics.json")
+    _finish_wandb(loggers)
+    return metrics
+
+
+def _best_checkpoint(trainer) -> str | None:
+    callback = trainer.checkpoint_callback
+    if callback is None:
+        return None
+    return callback.best_model_path or callback.last_model_path or None
+
+
+def _finish_wandb(loggers: list[Any]) -> None:
+    """Close the wandb run so multirun jobs do not merge into one."""
+    if any(type(lg).__name__ == "WandbLogger" for lg in loggers):
+        import wandb
+
+        wandb.finish()
+
+
+@hydra.main(version_base="1.3", config_path="conf", config_name="train")
+def main(cfg: DictConfig) -> float | None:
+    metrics = train(cfg)
+    return metrics["open_loop"].get("ADE")
+
+
+if __name__ == "__main__":
+    main()
