@@ -28,10 +28,3 @@ ckpt_path: null
 policy: model
 # Run the closed-loop test of the final checkpoint after training (needs a source with a world).
 closed_loop: true
-
-# Model sizes; set by the `scale` group (heads and front-ends interpolate these).
-size:
-  hidden_dim: 512
-  depth: 6
-  heads: 8
-  context_dim: 256

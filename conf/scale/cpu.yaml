@@ -1,5 +1,6 @@
 # @package _global_
 # The embedded default on a 2-core CPU: a small Spline-DiT and front-end, a short schedule.
+# `size` is read by the heads and front-ends (hidden_dim, depth, heads, context_dim).
 # `make train` (python -m dynfly.train +experiment=base_dyn) finishes within ~10 minutes with these.
 size:
   hidden_dim: 128

@@ -77,7 +77,7 @@ def build_module(cfg: DictConfig):
     front_end = build_front_end(cfg)
     head = build_head(cfg)
     optimizer = instantiate(cfg.optim)
-    scheduler_cfg = OmegaConf.to_container(cfg.get("scheduler") or {}, resolve=True)
+    scheduler_cfg = OmegaConf.to_container(cfg.scheduler, resolve=True) if cfg.get("scheduler") else {}
     interval = scheduler_cfg.pop("interval", "step") if scheduler_cfg else "step"
     scheduler = instantiate(scheduler_cfg) if scheduler_cfg else None
     return MotionModule(

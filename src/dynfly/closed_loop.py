@@ -74,11 +74,22 @@ def run_closed_loop(
             split=split,
         )
     report = closed_loop_report(logs, eta=float(eval_cfg.ndtw_eta), success_radius=float(eval_cfg.success_radius))
-    print_report(report)
+    print_report(report, console=_wide_console())
     if int(eval_cfg.plot_episodes) > 0 and logs:
-        pngs = world.plot(logs, Path(output_dir) / "plots", n=int(eval_cfg.plot_episodes))
+        from dynfly.sim.plots import plot_episodes
+
+        pngs = plot_episodes(logs, Path(output_dir) / "plots" / "closed_loop.png", n=int(eval_cfg.plot_episodes))
         _log_images(loggers, pngs)
     return report
+
+
+def _wide_console():
+    """A console wide enough for the paper-shaped tables even when stdout is a pipe (rich defaults to 80)."""
+    import shutil
+
+    from rich.console import Console
+
+    return Console(width=max(170, shutil.get_terminal_size().columns))
 
 
 def _log_images(loggers: Sequence, pngs: Sequence[Path]) -> None:

@@ -94,8 +94,8 @@ class MotionModule(pl.LightningModule):
         terms = self._losses(batch)
         self._check_terms(terms)
         size = batch[schema.TARGET].shape[0]
-        self.log_dict({f"train/{k}": v.detach() for k, v in terms.items()}, batch_size=size)
         self.log("train/loss", terms["loss"].detach(), prog_bar=True, batch_size=size)
+        self.log_dict({f"train/{k}": v.detach() for k, v in terms.items() if k != "loss"}, batch_size=size)
         return terms["loss"]
 
     def validation_step(self, batch: dict[str, Tensor], batch_idx: int) -> None:

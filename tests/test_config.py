@@ -1,0 +1,101 @@
+"""Every option of every config group composes, and the model-building ones instantiate."""
+
+from __future__ import annotations
+
+import pytest
+from hydra.utils import instantiate
+
+from dynfly.build import build_datamodule, build_front_end, build_head, build_module, check_config
+from dynfly.errors import ConfigError
+from helpers import composed, options
+
+MODEL_GROUPS = ("head", "front_end", "loss")
+
+
+@pytest.mark.parametrize("head", options("head"))
+def test_every_head_builds(head: str, tmp_path) -> None:
+    with composed([f"head={head}", "debug=fast"], output_dir=tmp_path) as cfg:
+        built = build_head(cfg)
+        assert built.horizon == cfg.horizon
+
+
+@pytest.mark.parametrize("front_end", [o for o in options("front_end") if o != "precomputed"])
+def test_every_front_end_builds(front_end: str, tmp_path) -> None:
+    with composed([f"front_end={front_end}", "debug=fast"], output_dir=tmp_path) as cfg:
+        assert build_front_end(cfg).context_dim == cfg.front_end.context_dim
+
+
+@pytest.mark.parametrize("experiment", options("experiment"))
+def test_every_experiment_builds_a_module(experiment: str, tmp_path) -> None:
+    with composed([f"+experiment={experiment}", "debug=fast"], output_dir=tmp_path) as cfg:
+        module = build_module(cfg)
+        assert cfg.task_name == experiment
+        assert module.config["horizon"] == cfg.horizon
+
+
+@pytest.mark.parametrize(
+    "group", ["loss", "optim", "scheduler", "trainer", "callbacks", "scale", "debug", "rollout"]
+)
+def test_every_option_composes(group: str, tmp_path) -> None:
+    for option in options(group):
+        with composed([f"{group}={option}"], output_dir=tmp_path) as cfg:
+            if group == "loss":
+                instantiate(cfg.loss)
+            elif group == "trainer" and option in ("default", "cpu"):
+                instantiate(cfg.trainer, logger=False, enable_progress_bar=False)
+            elif group == "callbacks":
+                assert all(instantiate(node) is not None for node in cfg.callbacks.values() if node)
+
+
+@pytest.mark.parametrize("logger", ["csv", "wandb", "none"])
+def test_loggers_construct(logger: str, tmp_path, monkeypatch) -> None:
+    monkeypatch.setenv("WANDB_MODE", "disabled")
+    from dynfly.train import instantiate_named
+
+    with composed([f"logger={logger}"], output_dir=tmp_path) as cfg:
+        built = instantiate_named(cfg.logger)
+        assert [type(b).__name__ for b in built] == {
+            "csv": ["CSVLogger"],
+            "wandb": ["WandbLogger"],
+            "none": [],
+        }[logger]
+
+
+def test_embedded_data_builds(tmp_path) -> None:
+    with composed(["debug=fast"], output_dir=tmp_path) as cfg:
+        datamodule = build_datamodule(cfg)
+        assert datamodule.horizon == cfg.horizon == cfg.head.horizon
+
+
+@pytest.mark.parametrize("n_ctrl", [2, 4, 8, 12])
+def test_control_point_counts_build(n_ctrl: int, tmp_path) -> None:
+    with composed([f"head.n_ctrl={n_ctrl}", "debug=fast"], output_dir=tmp_path) as cfg:
+        head = build_head(cfg)
+        assert head.basis.shape == (cfg.horizon, n_ctrl)
+
+
+def test_explicit_degree_at_least_n_ctrl_is_a_clear_error(tmp_path) -> None:
+    with (
+        composed(["head.n_ctrl=4", "head.degree=4", "debug=fast"], output_dir=tmp_path) as cfg,
+        pytest.raises((ConfigError, ValueError), match=r"degree"),
+    ):
+        build_head(cfg)
+
+
+def test_horizon_below_two_is_a_clear_error(tmp_path) -> None:
+    with (
+        composed(["horizon=1", "debug=fast"], output_dir=tmp_path) as cfg,
+        pytest.raises(ConfigError, match="horizon"),
+    ):
+        check_config(cfg)
+
+
+def test_unknown_head_lists_the_known_ones(tmp_path) -> None:
+    from hydra.errors import MissingConfigException
+
+    with pytest.raises(MissingConfigException) as info, composed(["head=no_such_head"], output_dir=tmp_path):
+        pass
+    message = str(info.value)
+    assert "no_such_head" in message
+    for known in ("mlp", "bspline", "spline_dit"):
+        assert known in message

@@ -1,0 +1,116 @@
+"""End to end: training runs, writes its outputs, resumes, stops on non-finite values, and evaluates checkpoints."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+import torch
+
+from dynfly.evaluate import evaluate
+from dynfly.train import train
+from helpers import composed, run_module
+
+PAPER_METRICS = {"NDTW", "SDTW", "NE", "SR", "OSR", "SPL", "SmoothMean", "SmoothVar", "TurnMean", "TurnVar"}
+
+
+def _train(tmp_path: Path, *overrides: str) -> dict:
+    with composed(["debug=fast", *overrides], output_dir=tmp_path) as cfg:
+        return train(cfg)
+
+
+@pytest.fixture(scope="module")
+def base_run(tmp_path_factory) -> tuple[Path, dict]:
+    out = tmp_path_factory.mktemp("base_dyn")
+    return out, _train(out, "+experiment=base_dyn")
+
+
+def test_base_dyn_fast_run_writes_metrics_checkpoint_and_plots(base_run) -> None:
+    out, metrics = base_run
+    written = json.loads((out / "metrics.json").read_text())
+    assert written["status"] == "ok" and written["trained"] is True
+    assert written["options"]["head"] == "spline_dit" and written["options"]["front_end"] == "longfly"
+    assert written["open_loop"]["ADE"] > 0
+    for split in ("test_seen", "unseen_map", "unseen_object", "test_unseen"):
+        assert set(written["closed_loop"][split]["full"]) >= PAPER_METRICS
+    assert 0.0 <= written["closed_loop"]["test_seen"]["full"]["SR"] <= 100.0
+    assert list((out / "plots").glob("*.png"))
+    ckpt = torch.load(metrics["checkpoint"], map_location="cpu", weights_only=False)
+    assert ckpt["dynfly_config"]["head"]["_target_"].endswith("SplineDiTHead")
+    assert (out / "csv" / "metrics.csv").is_file()
+
+
+def test_resume_continues_the_step_count(base_run, tmp_path) -> None:
+    out, first = base_run
+    last = out / "checkpoints" / "last.ckpt"
+    resumed = _train(
+        tmp_path, "+experiment=base_dyn", f"ckpt_path={last}", "trainer.max_epochs=2", "closed_loop=false"
+    )
+    assert resumed["global_step"] == 2 * first["global_step"] > 0
+
+
+def test_evaluate_rebuilds_the_model_from_the_checkpoint(base_run, tmp_path) -> None:
+    _, first = base_run
+    with composed(
+        [
+            f"ckpt_path={first['checkpoint']}",
+            "eval.max_episodes=2",
+            "eval.max_steps=8",
+            "eval.splits=[test_seen]",
+        ],
+        config_name="eval",
+        output_dir=tmp_path,
+    ) as cfg:
+        metrics = evaluate(cfg)
+    assert set(metrics["closed_loop"]["test_seen"]["full"]) >= PAPER_METRICS
+    assert json.loads((tmp_path / "metrics.json").read_text())["global_step"] == first["global_step"]
+
+
+@pytest.mark.parametrize("head", ["fixed", "random"])
+def test_parameter_free_heads_skip_training_and_still_evaluate(head: str, tmp_path) -> None:
+    metrics = _train(tmp_path, f"head={head}")
+    assert metrics["trained"] is False and metrics["global_step"] == 0
+    assert "SR" in metrics["closed_loop"]["test_seen"]["full"]
+
+
+def test_expert_policy_succeeds_where_fixed_motion_fails(tmp_path) -> None:
+    expert = _train(tmp_path / "expert", "policy=expert", "eval.max_steps=200")
+    fixed = _train(tmp_path / "fixed", "head=fixed", "eval.max_steps=200")
+    assert expert["closed_loop"]["test_seen"]["full"]["SR"] >= 60.0
+    assert fixed["closed_loop"]["test_seen"]["full"]["SR"] < expert["closed_loop"]["test_seen"]["full"]["SR"]
+
+
+def test_cli_runs_and_reports_the_table(tmp_path) -> None:
+    result = run_module(
+        "dynfly.train",
+        "+experiment=mlp_head",
+        "debug=fast",
+        f"hydra.run.dir={tmp_path}",
+        "eval.splits=[test_seen]",
+    )
+    assert result.returncode == 0, result.stderr[-3000:]
+    assert json.loads((tmp_path / "metrics.json").read_text())["options"]["head"] == "mlp"
+    assert "SR" in result.stdout + result.stderr
+
+
+@pytest.mark.slow
+def test_ddp_spawn_trains_two_processes_and_the_checkpoint_loads(tmp_path) -> None:
+    result = run_module(
+        "dynfly.train", "debug=fast", "trainer=ddp_spawn", "closed_loop=false", f"hydra.run.dir={tmp_path}"
+    )
+    assert result.returncode == 0, result.stderr[-3000:]
+    metrics = json.loads((tmp_path / "metrics.json").read_text())
+    ckpt = torch.load(metrics["checkpoint"], map_location="cpu", weights_only=False)
+    assert any(k.startswith("head.") for k in ckpt["state_dict"])
+    with composed(
+        [
+            f"ckpt_path={metrics['checkpoint']}",
+            "eval.max_episodes=1",
+            "eval.max_steps=4",
+            "eval.splits=[test_seen]",
+        ],
+        config_name="eval",
+        output_dir=tmp_path / "eval",
+    ) as cfg:
+        assert "test_seen" in evaluate(cfg)["closed_loop"]
