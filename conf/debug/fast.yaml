@@ -13,6 +13,13 @@ trainer:
 callbacks:
   progress: null
 data:
+  source:
+    n_maps: 3
+    unseen_maps: 1
+    map_size: 200.0
+    path_length: [40.0, 160.0]
+    episodes: {train: 6, val: 2, test_seen: 3, unseen_map: 3, unseen_object: 3}
+    progress: false
   batch_size: 16
   max_train_samples: 96
   max_val_samples: 32

@@ -23,13 +23,7 @@ def _instantiate(node: DictConfig, what: str, **kwargs: Any) -> Any:
     try:
         return instantiate(node, **kwargs)
     except InstantiationException as exc:
-        from dynfly.plugins import PluginError, origin_of
-
-        origin = origin_of(str(target))
-        cause = exc.__cause__ or exc
-        if origin != "built-in":
-            raise PluginError(f"{what} {target!r} from {origin}: {cause}") from exc
-        raise ConfigError(f"{what}: cannot build {target!r}: {cause}") from exc
+        raise ConfigError(f"{what}: cannot build {target!r}: {exc.__cause__ or exc}") from exc
 
 
 def check_config(cfg: DictConfig) -> None:
@@ -40,29 +34,41 @@ def check_config(cfg: DictConfig) -> None:
     head_h = OmegaConf.select(cfg, "head.horizon")
     data_h = OmegaConf.select(cfg, "data.horizon")
     if head_h is not None and data_h is not None and int(head_h) != int(data_h):
-        raise ConfigError(f"head.horizon={head_h} differs from data.horizon={data_h}; set the top-level `horizon`")
+        raise ConfigError(
+            f"head.horizon={head_h} differs from data.horizon={data_h}; set the top-level `horizon`"
+        )
+
+
+def _choice(group: str) -> str | None:
+    """The option name chosen for ``group`` in the current Hydra run (names the yaml in plugin errors)."""
+    from hydra.core.hydra_config import HydraConfig
+
+    return HydraConfig.get().runtime.choices.get(group) if HydraConfig.initialized() else None
 
 
 def build_front_end(cfg: DictConfig) -> FrontEnd:
-    front_end = _instantiate(cfg.front_end, "front_end")
-    if not isinstance(front_end, FrontEnd):
-        from dynfly.plugins import PluginError, origin_of
+    """The front-end of ``cfg.front_end``; a plugin's is imported and contract-checked with one clear error."""
+    from dynfly.plugins import instantiate_front_end, origin_of
 
-        target = cfg.front_end.get("_target_")
-        raise PluginError(f"front_end {target!r} from {origin_of(str(target))}: is not a dynfly FrontEnd subclass")
-    return front_end
+    if origin_of(str(cfg.front_end.get("_target_"))) != "built-in":
+        return instantiate_front_end(cfg.front_end, option=_choice("front_end"))
+    return _instantiate(cfg.front_end, "front_end")
 
 
 def build_head(cfg: DictConfig) -> TrajectoryHead:
-    from dynfly.plugins import check_head, origin_of
+    """The head of ``cfg.head`` with the dynamic-aware loss of ``cfg.loss``; plugins are contract-checked."""
+    from dynfly.plugins import instantiate_head, origin_of
 
     dyn_loss = _instantiate(cfg.loss, "loss")
-    head = _instantiate(cfg.head, "head", dyn_loss=dyn_loss)
-    target = str(cfg.head.get("_target_"))
-    origin = origin_of(target)
-    if origin != "built-in":
-        check_head(head, context_dim=int(cfg.front_end.context_dim), horizon=int(cfg.horizon), origin=origin)
-    return head
+    if origin_of(str(cfg.head.get("_target_"))) != "built-in":
+        return instantiate_head(
+            cfg.head,
+            dyn_loss=dyn_loss,
+            context_dim=int(cfg.front_end.context_dim),
+            horizon=int(cfg.horizon),
+            option=_choice("head"),
+        )
+    return _instantiate(cfg.head, "head", dyn_loss=dyn_loss)
 
 
 def build_datamodule(cfg: DictConfig):
@@ -107,6 +113,6 @@ def resolved_config(cfg: DictConfig) -> dict:
             continue
         try:
             out[key] = OmegaConf.to_container(node, resolve=True)
-        except Exception:  # noqa: BLE001 - e.g. ${hydra:...} without a Hydra run
+        except Exception:  # e.g. ${hydra:...} under the compose API
             out[key] = OmegaConf.to_container(node, resolve=False)
     return out

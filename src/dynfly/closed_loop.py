@@ -73,12 +73,16 @@ def run_closed_loop(
             horizon=horizon,
             split=split,
         )
-    report = closed_loop_report(logs, eta=float(eval_cfg.ndtw_eta), success_radius=float(eval_cfg.success_radius))
+    report = closed_loop_report(
+        logs, eta=float(eval_cfg.ndtw_eta), success_radius=float(eval_cfg.success_radius)
+    )
     print_report(report, console=_wide_console())
     if int(eval_cfg.plot_episodes) > 0 and logs:
         from dynfly.sim.plots import plot_episodes
 
-        pngs = plot_episodes(logs, Path(output_dir) / "plots" / "closed_loop.png", n=int(eval_cfg.plot_episodes))
+        pngs = plot_episodes(
+            logs, Path(output_dir) / "plots" / "closed_loop.png", n=int(eval_cfg.plot_episodes)
+        )
         _log_images(loggers, pngs)
     return report
 

@@ -28,7 +28,9 @@ def load_run_config(ckpt_path: str | Path) -> tuple[DictConfig, dict]:
         raise ConfigError(f"ckpt_path: no checkpoint file at {str(path)!r}")
     checkpoint = torch.load(path, map_location="cpu", weights_only=False)
     if "dynfly_config" not in checkpoint or "state_dict" not in checkpoint:
-        raise ConfigError(f"ckpt_path: {str(path)!r} is not a dynfly checkpoint (no 'dynfly_config' / 'state_dict')")
+        raise ConfigError(
+            f"ckpt_path: {str(path)!r} is not a dynfly checkpoint (no 'dynfly_config' / 'state_dict')"
+        )
     return OmegaConf.create(checkpoint["dynfly_config"]), checkpoint
 
 

@@ -22,7 +22,11 @@ def _stack(parts: list, like: Array) -> Array:
 
 def quat_to_matrix(q: Array) -> Array:
     """``[..., 4]`` quaternion [x, y, z, w] -> ``[..., 3, 3]`` rotation body -> world (normalised first)."""
-    norm = q.norm(dim=-1, keepdim=True) if isinstance(q, torch.Tensor) else np.linalg.norm(q, axis=-1, keepdims=True)
+    norm = (
+        q.norm(dim=-1, keepdim=True)
+        if isinstance(q, torch.Tensor)
+        else np.linalg.norm(q, axis=-1, keepdims=True)
+    )
     x, y, z, w = (q / norm)[..., 0], (q / norm)[..., 1], (q / norm)[..., 2], (q / norm)[..., 3]
     rows = [
         _stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)], q),

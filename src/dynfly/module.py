@@ -79,7 +79,9 @@ class MotionModule(pl.LightningModule):
         head_intent = intent.detached_target() if self.detach_target else intent
         terms = dict(self.head.loss(head_intent, batch[schema.WAYPOINTS]))
         terms.update(front_terms)
-        terms["loss"] = terms["loss"] + sum(front_terms.values(), torch.zeros((), device=terms["loss"].device))
+        terms["loss"] = terms["loss"] + sum(
+            front_terms.values(), torch.zeros((), device=terms["loss"].device)
+        )
         return terms
 
     def _check_terms(self, terms: dict[str, Tensor]) -> None:
@@ -87,7 +89,9 @@ class MotionModule(pl.LightningModule):
         if not bool(finite.all()):
             bad = [k for k, ok in zip(terms, finite.tolist()) if not ok]
             values = ", ".join(f"{k}={float(terms[k].detach()):.4g}" for k in bad)
-            raise NonFiniteError(f"step {self.global_step}: non-finite loss term(s) {values}; training stopped")
+            raise NonFiniteError(
+                f"step {self.global_step}: non-finite loss term(s) {values}; training stopped"
+            )
 
     def training_step(self, batch: dict[str, Tensor], batch_idx: int) -> Tensor:
         self._check_batch(batch)
@@ -125,7 +129,10 @@ class MotionModule(pl.LightningModule):
         if "T_max" in keywords and keywords["T_max"] is None:
             kwargs["T_max"] = max(1, int(self.trainer.estimated_stepping_batches))
         scheduler = self.scheduler_factory(optimizer, **kwargs)
-        return {"optimizer": optimizer, "lr_scheduler": {"scheduler": scheduler, "interval": self.scheduler_interval}}
+        return {
+            "optimizer": optimizer,
+            "lr_scheduler": {"scheduler": scheduler, "interval": self.scheduler_interval},
+        }
 
     def on_save_checkpoint(self, checkpoint: dict[str, Any]) -> None:
         checkpoint["dynfly_config"] = self.config

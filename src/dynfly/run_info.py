@@ -12,7 +12,9 @@ from typing import Any
 def git_revision() -> str | None:
     """The checked-out commit (with ``-dirty`` when there are local changes), or None outside a git work tree."""
     try:
-        rev = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, timeout=5, check=True)
+        rev = subprocess.run(
+            ["git", "rev-parse", "HEAD"], capture_output=True, text=True, timeout=5, check=True
+        )
         dirty = subprocess.run(["git", "status", "--porcelain"], capture_output=True, text=True, timeout=5)
     except (OSError, subprocess.SubprocessError):
         return None

@@ -48,7 +48,7 @@ class Episode:
 
     @property
     def n_frames(self) -> int:
-        return int(len(self.image_index))
+        return len(self.image_index)
 
 
 def expert_waypoints(reference: np.ndarray, log_index: int, horizon: int) -> np.ndarray:
@@ -98,7 +98,9 @@ def make_observation(
     }
 
 
-def make_sample(episode: Episode, frame: int, horizon: int, history: int, instruction_ids: np.ndarray) -> dict:
+def make_sample(
+    episode: Episode, frame: int, horizon: int, history: int, instruction_ids: np.ndarray
+) -> dict:
     """The full sample (observation + expert) of ``episode`` at image frame ``frame``."""
     i = int(episode.image_index[frame])
     position, quat = episode.reference[i], episode.orientation[i]
@@ -114,7 +116,9 @@ def make_sample(episode: Episode, frame: int, horizon: int, history: int, instru
         instruction_ids,
         history,
     )
-    waypoints = world_to_body(expert_waypoints(episode.reference, i, horizon), position, quat).astype(np.float32)
+    waypoints = world_to_body(expert_waypoints(episode.reference, i, horizon), position, quat).astype(
+        np.float32
+    )
     obs[schema.WAYPOINTS] = waypoints
     obs[schema.TARGET] = waypoints[schema.anchor_index(horizon)].copy()
     obs[schema.FRAME] = np.int64(frame)

@@ -47,7 +47,9 @@ def head_inputs(intent: Intent, context_dim: int) -> tuple[Tensor, Tensor]:
         )
     target = intent.target
     if target.shape != (context.shape[0], 3):
-        raise ValueError(f"head: intent.target must be [B, 3] = {(context.shape[0], 3)}, got {tuple(target.shape)}")
+        raise ValueError(
+            f"head: intent.target must be [B, 3] = {(context.shape[0], 3)}, got {tuple(target.shape)}"
+        )
     return context, target
 
 

@@ -1,0 +1,407 @@
+"""OpenUAV (TravelUAV) episodes on disk -> :class:`~dynfly.data.episode.Episode` records (``data=openuav``).
+
+Layout read (one folder per episode, ``<root>/<Map>/<uuid>/``):
+
+- ``merged_data.json``: ``trajectory_raw_detailed`` (every log frame: ``position [x, y, z]`` world NED metres,
+  ``orientation [qx, qy, qz, qw]``) is the reference path; ``index`` lists the log frames that have images (one
+  image frame every ~5 log frames); ``length`` (optional) must equal ``len(index)``; ``conversations[0].value`` is
+  the instruction (a leading ``<image>`` tag is dropped).
+- ``mark.json``: ``target.position [x, y, z]`` (the target object, world) and ``object_name``.
+- ``object_description.json`` (optional): a list of caption strings (kept in ``Episode.extras["descriptions"]``).
+- ``<view>camera_depth/NNNNNN.png`` (``view`` in front, rear, left, right, down): uint8 depth, metres = value / 2.55,
+  named by the log-frame index (or, failing that, by the image-frame number); resized to ``view_size`` by area
+  averaging. RGB (``<view>camera/NNNNNN.png``) only with ``load_rgb`` (kept in ``Episode.extras["rgb"]``
+  ``[F, V, h, w, 3]`` uint8; the sample schema has no RGB key).
+
+Split files (paths relative to ``root``) are lists of ``{"json": "<Map>/<uuid>/merged_data.json", "frame": N}`` with
+``N`` the image-frame number; each entry is one sample. ``unseen_valset.json`` is split into ``unseen_map`` (episodes
+of the maps in ``unseen_maps``) and ``unseen_object`` (the rest). Easy / hard follow ``Episode.difficulty``.
+
+Every record that cannot be read is reported (logged warning naming the file, the field and the reason) and kept in
+:attr:`OpenUAVSource.skipped`; :meth:`OpenUAVSource.summary` counts what was read and skipped per split.
+``strict=True`` raises :class:`OpenUAVFormatError` at the first bad record instead.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from dynfly.data import schema
+from dynfly.data.episode import Episode, EpisodeDataset
+from dynfly.data.source import check_split, keep_fraction
+
+log = logging.getLogger(__name__)
+
+#: split-file keys: ``unseen`` feeds both ``unseen_map`` and ``unseen_object``.
+DEFAULT_SPLIT_FILES: dict[str, str | None] = {
+    "train": "trainset.json",
+    "val": "seen_valset.json",
+    "test_seen": "seen_valset.json",
+    "unseen": "unseen_valset.json",
+}
+DEFAULT_UNSEEN_MAPS: tuple[str, ...] = ("Carla_Town03", "ModularPark")
+VIEW_FOLDERS: dict[str, str] = {v: f"{v}camera" for v in schema.VIEWS}
+
+
+class OpenUAVFormatError(ValueError):
+    """A record of the OpenUAV tree that cannot be read: names the file, the field and the offending value."""
+
+    def __init__(self, file: str | Path, field: str, reason: str) -> None:
+        self.file, self.field, self.reason = str(file), field, reason
+        super().__init__(f"{self.file}: field {field!r}: {reason}")
+
+
+@dataclass(frozen=True)
+class SkippedRecord:
+    """One record left out: the file, the field and why."""
+
+    file: str
+    field: str
+    reason: str
+
+
+def read_png(path: Path) -> np.ndarray:
+    """An 8-bit PNG as ``uint8`` ``[H, W]`` (grey) or ``[H, W, C]``."""
+    from matplotlib import image
+
+    arr = image.imread(path, format="png")
+    if arr.dtype != np.uint8:  # matplotlib returns 8-bit PNGs as float in [0, 1]
+        arr = np.round(np.asarray(arr, dtype=np.float64) * 255.0).astype(np.uint8)
+    return arr
+
+
+def resize_area(views: np.ndarray, size: tuple[int, int]) -> np.ndarray:
+    """``uint8 [N, H, W]`` or ``[N, H, W, C]`` -> the same at ``size`` (area averaging; nearest when upsampling)."""
+    if views.shape[1:3] == tuple(size):
+        return views
+    x = torch.from_numpy(views.astype(np.float32))
+    x = x.unsqueeze(1) if x.dim() == 3 else x.permute(0, 3, 1, 2)
+    grow = size[0] > x.shape[-2] or size[1] > x.shape[-1]
+    x = F.interpolate(x, size=size, mode="nearest") if grow else F.adaptive_avg_pool2d(x, size)
+    x = x[:, 0] if views.ndim == 3 else x.permute(0, 2, 3, 1)
+    return x.round().clamp(0, 255).to(torch.uint8).numpy()
+
+
+def _vector(value: Any, n: int, file: Path, field: str) -> np.ndarray:
+    if not isinstance(value, list | tuple) or len(value) != n:
+        got = f"length {len(value)}" if isinstance(value, list | tuple) else type(value).__name__
+        raise OpenUAVFormatError(file, field, f"expected a list of {n} numbers, got {got}: {str(value)[:60]}")
+    try:
+        out = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise OpenUAVFormatError(file, field, f"not numbers: {str(value)[:60]}") from exc
+    if not np.isfinite(out).all():
+        raise OpenUAVFormatError(file, field, f"not finite: {value}")
+    return out
+
+
+def _read_json(path: Path, what: str) -> Any:
+    if not path.is_file():
+        raise OpenUAVFormatError(path, what, "file not found")
+    try:
+        return json.loads(path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise OpenUAVFormatError(path, what, f"bad json ({exc})") from exc
+
+
+def _field(data: Any, key: str, file: Path) -> Any:
+    if not isinstance(data, dict) or key not in data:
+        raise OpenUAVFormatError(file, key, "missing")
+    return data[key]
+
+
+class OpenUAVSource:
+    """The OpenUAV / TravelUAV dataset as a :class:`~dynfly.data.source.DataSource`.
+
+    root: the dataset folder holding ``<Map>/<uuid>/`` and the split files. split_files: split key -> file
+    (``train``, ``val``, ``test_seen``, ``unseen``; ``null`` leaves a split empty). view_size: ``(h, w)`` (or an
+    int) the depth views are resized to. Episodes are read lazily, once, when a split first needs them.
+    ``world()`` is None: closed-loop evaluation needs the AirSim simulator.
+    """
+
+    name = "openuav"
+
+    def __init__(
+        self,
+        root: str | Path,
+        split_files: dict[str, str | None] | None = None,
+        strict: bool = False,
+        load_depth: bool = True,
+        load_rgb: bool = False,
+        unseen_maps: list[str] | tuple[str, ...] = DEFAULT_UNSEEN_MAPS,
+        view_size: int | list[int] | tuple[int, int] = 16,
+    ) -> None:
+        self.root = Path(root)
+        if not self.root.is_dir():
+            raise FileNotFoundError(f"data.source.root={str(root)!r}: no such directory")
+        files = dict(DEFAULT_SPLIT_FILES)
+        for key, value in dict(split_files or {}).items():
+            if key not in DEFAULT_SPLIT_FILES:
+                raise ValueError(
+                    f"data.source.split_files: unknown key {key!r}; known: {', '.join(DEFAULT_SPLIT_FILES)}"
+                )
+            files[key] = value
+        self.split_files = files
+        self.strict, self.load_depth, self.load_rgb = bool(strict), bool(load_depth), bool(load_rgb)
+        self.unseen_maps = tuple(unseen_maps)
+        size = (view_size, view_size) if isinstance(view_size, int) else tuple(int(s) for s in view_size)
+        if len(size) != 2 or min(size) < 1:
+            raise ValueError(f"data.source.view_size must be an int or [h, w] >= 1, got {view_size!r}")
+        self.view_size: tuple[int, int] = size  # type: ignore[assignment]
+        self.skipped: list[SkippedRecord] = []
+        self._entries: dict[str, list[tuple[str, int]]] = {}
+        self._episodes: dict[str, Episode | None] = {}
+        self._splits: dict[str, tuple[list[Episode], list[tuple[int, int]]]] = {}
+        self._counts: dict[str, dict[str, int]] = {}
+
+    # ------------------------------------------------------------------------------------------ reporting
+    def _skip(self, exc: OpenUAVFormatError) -> None:
+        if self.strict:
+            raise exc
+        self.skipped.append(SkippedRecord(exc.file, exc.field, exc.reason))
+        log.warning("openuav: skipped %s (field %r): %s", exc.file, exc.field, exc.reason)
+
+    def summary(self) -> dict[str, dict[str, int]]:
+        """Per split read so far: ``episodes`` and ``samples`` read, ``skipped_entries`` (split-file entries left
+        out, including those of skipped episodes) and ``skipped_episodes``."""
+        return {k: dict(v) for k, v in self._counts.items()}
+
+    # ------------------------------------------------------------------------------------------ split files
+    def _split_entries(self, key: str) -> list[tuple[str, int]]:
+        if key in self._entries:
+            return self._entries[key]
+        name = self.split_files.get(key)
+        entries: list[tuple[str, int]] = []
+        if name is not None:
+            path = Path(name) if Path(name).is_absolute() else self.root / name
+            data = _read_json(path, f"split_files.{key}")
+            if not isinstance(data, list):
+                raise OpenUAVFormatError(
+                    path, f"split_files.{key}", f"expected a list, got {type(data).__name__}"
+                )
+            for i, item in enumerate(data):
+                try:
+                    rel = _field(item, "json", path)
+                    frame = _field(item, "frame", path)
+                    if not isinstance(rel, str):
+                        raise OpenUAVFormatError(path, f"[{i}].json", f"expected a path string, got {rel!r}")
+                    if isinstance(frame, bool) or not isinstance(frame, int) or frame < 0:
+                        raise OpenUAVFormatError(path, f"[{i}].frame", f"expected an int >= 0, got {frame!r}")
+                    entries.append((rel, frame))
+                except OpenUAVFormatError as exc:
+                    if exc.field in ("json", "frame"):
+                        exc = OpenUAVFormatError(path, f"[{i}].{exc.field}", exc.reason)
+                    self._skip(exc)
+        self._entries[key] = entries
+        return entries
+
+    # ------------------------------------------------------------------------------------------ episodes
+    def _episode(self, rel: str) -> Episode | None:
+        if rel not in self._episodes:
+            try:
+                self._episodes[rel] = self._read_episode(self.root / rel)
+            except OpenUAVFormatError as exc:
+                self._skip(exc)
+                self._episodes[rel] = None
+        return self._episodes[rel]
+
+    def _read_episode(self, merged: Path) -> Episode:
+        folder = merged.parent
+        data = _read_json(merged, "merged_data")
+        raw = _field(data, "trajectory_raw_detailed", merged)
+        if not isinstance(raw, list) or len(raw) < 2:
+            raise OpenUAVFormatError(merged, "trajectory_raw_detailed", "expected a list of >= 2 poses")
+        reference = np.stack(
+            [
+                _vector(_field(p, "position", merged), 3, merged, f"trajectory_raw_detailed[{i}].position")
+                for i, p in enumerate(raw)
+            ]
+        )
+        orientation = np.stack(
+            [
+                _vector(
+                    _field(p, "orientation", merged), 4, merged, f"trajectory_raw_detailed[{i}].orientation"
+                )
+                for i, p in enumerate(raw)
+            ]
+        )
+        norms = np.linalg.norm(orientation, axis=1)
+        if (norms < 1e-6).any():
+            i = int(np.argmax(norms < 1e-6))
+            raise OpenUAVFormatError(merged, f"trajectory_raw_detailed[{i}].orientation", "zero quaternion")
+        orientation = orientation / norms[:, None]
+        index = _field(data, "index", merged)
+        if (
+            not isinstance(index, list)
+            or not index
+            or not all(isinstance(i, int) and not isinstance(i, bool) for i in index)
+        ):
+            raise OpenUAVFormatError(
+                merged, "index", f"expected a non-empty list of ints, got {str(index)[:60]}"
+            )
+        image_index = np.asarray(index, dtype=np.int64)
+        if image_index.min() < 0 or image_index.max() >= len(reference) or (np.diff(image_index) <= 0).any():
+            raise OpenUAVFormatError(
+                merged,
+                "index",
+                f"must increase within [0, {len(reference)}) log frames, got {str(index)[:60]}",
+            )
+        if "length" in data and data["length"] != len(index):
+            raise OpenUAVFormatError(merged, "length", f"{data['length']!r} != len(index) = {len(index)}")
+        conv = _field(data, "conversations", merged)
+        if not isinstance(conv, list) or not conv or not isinstance(conv[0], dict):
+            raise OpenUAVFormatError(merged, "conversations", "expected a non-empty list of messages")
+        instruction = _field(conv[0], "value", merged)
+        if not isinstance(instruction, str):
+            raise OpenUAVFormatError(
+                merged, "conversations[0].value", f"expected a string, got {instruction!r}"
+            )
+        instruction = instruction.replace("<image>", " ").strip()
+
+        mark_path = folder / "mark.json"
+        mark = _read_json(mark_path, "mark")
+        target = _vector(
+            _field(_field(mark, "target", mark_path), "position", mark_path), 3, mark_path, "target.position"
+        )
+        object_name = mark.get("object_name", "")
+        descriptions: list[str] = []
+        desc_path = folder / "object_description.json"
+        if desc_path.exists():
+            desc = _read_json(desc_path, "object_description")
+            if not isinstance(desc, list) or not all(isinstance(d, str) for d in desc):
+                raise OpenUAVFormatError(
+                    desc_path, "object_description", "expected a list of caption strings"
+                )
+            descriptions = desc
+
+        extras: dict[str, Any] = {"descriptions": descriptions, "object_name": object_name}
+        depth = self._read_views(folder, image_index, "_depth", gray=True) if self.load_depth else None
+        if self.load_rgb:
+            extras["rgb"] = self._read_views(folder, image_index, "", gray=False)
+        return Episode(
+            episode_id=f"{folder.parent.name}/{folder.name}",
+            map_name=folder.parent.name,
+            instruction=instruction,
+            object_category=_category(object_name),
+            target_position=target,
+            reference=reference,
+            orientation=orientation,
+            image_index=image_index,
+            depth=depth,
+            semantic=None,
+            source=str(merged),
+            extras=extras,
+        )
+
+    def _read_views(self, folder: Path, image_index: np.ndarray, suffix: str, gray: bool) -> np.ndarray:
+        """``uint8 [F, V, h, w]`` (gray) or ``[F, V, h, w, 3]`` of every image frame and view."""
+        frames = []
+        for f, log_i in enumerate(image_index.tolist()):
+            views = []
+            for view in schema.VIEWS:
+                sub = folder / f"{VIEW_FOLDERS[view]}{suffix}"
+                path = sub / f"{log_i:06d}.png"
+                if not path.is_file():
+                    path = sub / f"{f:06d}.png"
+                if not path.is_file():
+                    raise OpenUAVFormatError(
+                        sub / f"{log_i:06d}.png", f"{view} image of frame {f}", "file not found"
+                    )
+                try:
+                    img = read_png(path)
+                except Exception as exc:  # any decoder failure names the file
+                    raise OpenUAVFormatError(
+                        path, f"{view} image of frame {f}", f"unreadable png ({exc})"
+                    ) from exc
+                if gray:
+                    img = img if img.ndim == 2 else img[..., 0]
+                else:
+                    img = np.repeat(img[..., None], 3, -1) if img.ndim == 2 else img[..., :3]
+                views.append(img)
+            shapes = {v.shape for v in views}
+            if len(shapes) != 1:
+                raise OpenUAVFormatError(
+                    folder, f"images of frame {f}", f"views differ in size: {sorted(shapes)}"
+                )
+            frames.append(resize_area(np.stack(views), self.view_size))
+        return np.stack(frames)
+
+    # ------------------------------------------------------------------------------------------ the protocol
+    def _split(self, split: str) -> tuple[list[Episode], list[tuple[int, int]]]:
+        check_split(split)
+        if split in self._splits:
+            return self._splits[split]
+        key = "unseen" if split in ("unseen_map", "unseen_object") else split
+        episodes: list[Episode] = []
+        position: dict[str, int] = {}
+        frames: list[tuple[int, int]] = []
+        skipped_entries = 0
+        for rel, frame in self._split_entries(key):
+            ep = self._episode(rel)
+            if ep is None:
+                skipped_entries += 1
+                continue
+            if key == "unseen" and (ep.map_name in self.unseen_maps) != (split == "unseen_map"):
+                continue
+            if frame >= ep.n_frames:
+                self._skip(
+                    OpenUAVFormatError(
+                        self.root / str(self.split_files[key]),
+                        f"frame of {rel}",
+                        f"frame {frame} out of range: the episode has {ep.n_frames} image frames",
+                    )
+                )
+                skipped_entries += 1
+                continue
+            if rel not in position:
+                position[rel] = len(episodes)
+                episodes.append(ep)
+            frames.append((position[rel], frame))
+        skipped_eps = len({rel for rel, _ in self._split_entries(key) if self._episodes.get(rel, 0) is None})
+        self._counts[split] = {
+            "episodes": len(episodes),
+            "samples": len(frames),
+            "skipped_entries": skipped_entries,
+            "skipped_episodes": skipped_eps,
+        }
+        log.info(
+            "openuav: split %s: read %d episodes (%d samples); skipped %d episodes, %d entries",
+            split,
+            len(episodes),
+            len(frames),
+            skipped_eps,
+            skipped_entries,
+        )
+        self._splits[split] = (episodes, frames)
+        return episodes, frames
+
+    def episodes(self, split: str) -> list[Episode]:
+        return list(self._split(split)[0])
+
+    def dataset(self, split: str, horizon: int, history: int, fraction: float = 1.0) -> EpisodeDataset:
+        episodes, frames = self._split(split)
+        if not math.isclose(fraction, 1.0):
+            kept = keep_fraction([e.episode_id for e in episodes], fraction)
+            keep_idx = [i for i, e in enumerate(episodes) if e.episode_id in kept]
+            remap = {old: new for new, old in enumerate(keep_idx)}
+            episodes = [episodes[i] for i in keep_idx]
+            frames = [(remap[e], f) for e, f in frames if e in remap]
+        return EpisodeDataset(episodes, horizon=horizon, history=history, frames=frames)
+
+    def world(self) -> None:
+        return None
+
+
+def _category(object_name: str) -> str:
+    """``"SM_Woman44"`` -> ``"woman"``: the asset name without its ``SM_`` prefix and trailing digits."""
+    name = object_name.removeprefix("SM_").rstrip("0123456789_")
+    return name.lower() or "object"

@@ -1,0 +1,174 @@
+"""Export a trained motion layer's whole sampler as one self-contained file (TorchScript or ONNX).
+
+``python -m dynfly.export ckpt_path=run/checkpoints/last.ckpt format=torchscript|onnx out=motion.pt [steps=10]``
+``[batch=1] [opset=17]``
+
+The exported program maps ``(context, target[, noise])`` -> ``waypoints``: every flow step, the B-spline decode
+included; ``noise`` is an input (none for deterministic heads), so a run is reproducible.
+
+- ``context``: float32 ``[B, D]`` (or ``[B, M, D]`` when the front-end emits tokens), ``target``: float32 ``[B, 3]``
+  (body frame, metres), ``noise``: float32 ``[B, *noise_shape]`` (Spline-DiT: ``[B, n_ctrl, 3]``, standard normal);
+  ``waypoints``: float32 ``[B, T, 3]``, body frame. The batch size is dynamic.
+- TorchScript: ``torch.jit.load(out)(context, target, noise)``; the file carries ``dynfly.json`` (shapes, steps,
+  horizon) as an extra file. ONNX (opset >= 17): inputs / outputs named as above, e.g. with onnxruntime.
+Neither needs dynfly installed to run.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+import sys
+from pathlib import Path
+
+import torch
+from omegaconf import OmegaConf
+from torch import Tensor, nn
+
+from dynfly.heads.base import TrajectoryHead
+from dynfly.motion_layer import MotionLayer
+from dynfly.types import Intent
+
+FORMATS: tuple[str, ...] = ("torchscript", "onnx")
+
+
+def noise_shape(head: TrajectoryHead) -> tuple[int, ...] | None:
+    """Per-sample shape of ``head``'s sampler noise, or None for deterministic heads.
+
+    A head may declare it as ``noise_shape``; otherwise flow heads with ``n_ctrl`` control points use
+    ``(n_ctrl, 3)`` and the random baseline ``(horizon, 2)``.
+    """
+    declared = getattr(head, "noise_shape", None)
+    if declared is not None:
+        return tuple(int(s) for s in declared)
+    from dynfly.heads import RandomHead, SplineDiTHead
+
+    if isinstance(head, SplineDiTHead):
+        return (int(head.n_ctrl), 3)
+    if isinstance(head, RandomHead):
+        return (int(head.horizon), 2)
+    return None
+
+
+class SamplerProgram(nn.Module):
+    """``forward(context, target[, noise]) -> waypoints [B, T, 3]`` running ``head.generate`` with fixed ``steps``."""
+
+    def __init__(self, head: TrajectoryHead, steps: int | None, with_noise: bool) -> None:
+        super().__init__()
+        self.head, self.steps, self.with_noise = head, steps, with_noise
+
+    def forward(self, context: Tensor, target: Tensor, noise: Tensor | None = None) -> Tensor:
+        return self.head.generate(
+            Intent(context, target), steps=self.steps, noise=noise if self.with_noise else None
+        )
+
+
+def example_inputs(layer: MotionLayer, batch: int = 2, tokens: int | None = None) -> tuple[Tensor, ...]:
+    """Zero / random example inputs of the exported program for ``layer`` (context, target[, noise])."""
+    d = layer.context_dim
+    if d < 1:
+        raise ValueError("export: the head does not tell its context_dim; cannot build example inputs")
+    gen = torch.Generator().manual_seed(0)
+    shape = (batch, tokens, d) if tokens else (batch, d)
+    context = torch.randn(*shape, generator=gen)
+    target = torch.tensor([[5.0, 0.0, 0.0]]).repeat(batch, 1)
+    ns = noise_shape(layer.head)
+    if ns is None:
+        return context, target
+    return context, target, torch.randn(batch, *ns, generator=gen)
+
+
+def export(
+    layer: MotionLayer,
+    out: str | Path,
+    format: str = "torchscript",
+    steps: int | None = None,
+    tokens: int | None = None,
+    opset: int = 17,
+) -> Path:
+    """Write ``layer``'s sampler (``steps`` flow steps, None: the head's default) to ``out``; returns the path."""
+    if format not in FORMATS:
+        raise ValueError(f"format={format!r}: unknown; known: {', '.join(FORMATS)}")
+    if opset < 17:
+        raise ValueError(f"opset={opset}: the ONNX export needs opset >= 17")
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    layer = layer.cpu().eval()
+    ns = noise_shape(layer.head)
+    head = copy.deepcopy(layer.head).requires_grad_(False)  # the file's outputs need no autograd
+    program = SamplerProgram(head, steps, ns is not None).eval()
+    inputs = example_inputs(layer, batch=2, tokens=tokens)
+    names = ["context", "target", "noise"][: len(inputs)]
+    meta = {
+        "inputs": {n: ["B", *list(x.shape[1:])] for n, x in zip(names, inputs)},
+        "outputs": {"waypoints": ["B", layer.horizon, 3]},
+        "steps": steps if steps is not None else getattr(layer.head, "steps", None),
+        "horizon": layer.horizon,
+        "frame": "body: x forward, y right, z down, metres",
+        "noise": "standard normal" if ns is not None else None,
+    }
+    fastpath = torch.backends.mha.get_fastpath_enabled()
+    # the fused inference kernel of nn.TransformerEncoderLayer has no ONNX / portable TorchScript form
+    torch.backends.mha.set_fastpath_enabled(False)
+    try:
+        _write(program, inputs, names, out, format, opset, meta)
+    finally:
+        torch.backends.mha.set_fastpath_enabled(fastpath)
+    return out
+
+
+def _write(
+    program: nn.Module,
+    inputs: tuple[Tensor, ...],
+    names: list[str],
+    out: Path,
+    format: str,
+    opset: int,
+    meta: dict,
+) -> None:
+    with torch.no_grad():
+        if format == "torchscript":
+            traced = torch.jit.trace(program, inputs, check_trace=False)
+            torch.jit.save(traced, str(out), _extra_files={"dynfly.json": json.dumps(meta)})
+        else:
+            torch.onnx.export(
+                program,
+                inputs,
+                str(out),
+                input_names=names,
+                output_names=["waypoints"],
+                dynamic_axes={n: {0: "batch"} for n in [*names, "waypoints"]},
+                opset_version=opset,
+                dynamo=False,
+            )
+
+
+def main(argv: list[str] | None = None) -> Path:
+    """``key=value`` arguments: ckpt_path, out, format (torchscript), steps, tokens (context tokens M), opset."""
+    args = OmegaConf.from_cli(list(sys.argv[1:] if argv is None else argv))
+    known = {"ckpt_path", "out", "format", "steps", "tokens", "opset"}
+    unknown = sorted(set(args) - known)
+    if unknown:
+        raise SystemExit(f"dynfly.export: unknown argument(s) {unknown}; known: {', '.join(sorted(known))}")
+    for key in ("ckpt_path", "out"):
+        if args.get(key) is None:
+            raise SystemExit(f"dynfly.export: {key}=... is required")
+    layer = MotionLayer.from_checkpoint(args.ckpt_path)
+    tokens = args.get("tokens")
+    if tokens is None:
+        fe = layer.config.get("front_end", {})
+        tokens = fe.get("tokens") if fe.get("context_tokens") else None
+    path = export(
+        layer,
+        args.out,
+        format=str(args.get("format", "torchscript")),
+        steps=args.get("steps"),
+        tokens=tokens,
+        opset=int(args.get("opset", 17)),
+    )
+    print(f"dynfly.export: wrote {path}")
+    return path
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,133 @@
+"""The Spline-DiT network: the velocity field ``v_theta(X_tau, h_tau)`` over B-spline control-point tokens.
+
+Condition (paper, Eq. condition / fuse): ``h_tau = Fuse(Proj_vis(f) + MLP_tar(g) + MLP_tau(Embed(tau)))`` with the
+pooled context ``f`` ``[B, D]``, the local target ``g`` ``[B, 3]`` and the flow time ``tau`` ``[B]``.
+Tokens: ``z_j = W_in x_j + p_j`` for the ``N`` control points ``x_j`` ``[3]`` with learnable embeddings ``p_j``.
+
+``conditioning="add"`` (the paper's): ``LayerNorm(h_tau)`` is added to every token, a pre-norm
+``nn.TransformerEncoder`` follows, then ``LayerNorm`` + ``Linear`` -> velocity ``[B, N, 3]``.
+``conditioning="adaln"``: DiT adaLN-Zero blocks (shift / scale / gate per block from ``h_tau``) and a modulated
+final layer. In both the output layer is zero-initialised: an untrained network predicts zero velocity.
+
+The computation is split so callers can hoist what does not change during sampling:
+``static_condition`` (context and target, once per trajectory), ``time_embedding`` (once per time grid),
+``condition`` (the per-time conditioning, batched over the grid), ``denoise`` (the token transformer).
+"""
+
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+from torch import Tensor, nn
+
+from dynfly.heads.layers import AdaLNZeroBlock, modulate, timestep_embedding
+
+#: conditioning modes of :class:`SplineDiT`.
+CONDITIONINGS: tuple[str, ...] = ("add", "adaln")
+
+
+class SplineDiT(nn.Module):
+    """``v_theta``: control points ``[B, N, 3]`` and conditions -> velocity ``[B, N, 3]``."""
+
+    def __init__(
+        self,
+        context_dim: int,
+        n_ctrl: int,
+        hidden_dim: int = 512,
+        depth: int = 6,
+        heads: int = 8,
+        mlp_ratio: float = 4.0,
+        dropout: float = 0.0,
+        conditioning: str = "add",
+        time_dim: int = 256,
+        time_scale: float = 1000.0,
+    ) -> None:
+        super().__init__()
+        if conditioning not in CONDITIONINGS:
+            raise ValueError(
+                f"head.conditioning={conditioning!r}: unknown; known: {', '.join(CONDITIONINGS)}"
+            )
+        if hidden_dim % heads:
+            raise ValueError(f"head.hidden_dim={hidden_dim} must be divisible by head.heads={heads}")
+        if depth < 1:
+            raise ValueError(f"head.depth={depth}: the Spline-DiT needs at least one block")
+        d = hidden_dim
+        self.conditioning = conditioning
+        self.hidden_dim, self.depth, self.n_ctrl = d, depth, n_ctrl
+        self.time_dim, self.time_scale = time_dim, time_scale
+        self.proj_vis = nn.Linear(context_dim, d)
+        self.mlp_tar = nn.Sequential(nn.Linear(3, d), nn.SiLU(), nn.Linear(d, d))
+        self.mlp_tau = nn.Sequential(nn.Linear(time_dim, d), nn.SiLU(), nn.Linear(d, d))
+        self.fuse = nn.Sequential(nn.Linear(d, d), nn.SiLU(), nn.Linear(d, d))
+        self.w_in = nn.Linear(3, d)
+        self.pos = nn.Parameter(torch.randn(n_ctrl, d) * 0.02)
+        if conditioning == "add":
+            self.cond_norm = nn.LayerNorm(d)
+            layer = nn.TransformerEncoderLayer(
+                d,
+                heads,
+                dim_feedforward=int(d * mlp_ratio),
+                dropout=dropout,
+                activation="gelu",
+                batch_first=True,
+                norm_first=True,
+            )
+            self.encoder = nn.TransformerEncoder(layer, depth, enable_nested_tensor=False)
+            self.final_norm = nn.LayerNorm(d)
+        else:
+            self.blocks = nn.ModuleList(AdaLNZeroBlock(d, heads, mlp_ratio, dropout) for _ in range(depth))
+            self.final_norm = nn.LayerNorm(d, elementwise_affine=False, eps=1e-6)
+            self.final_modulation = nn.Linear(d, 2 * d)
+            nn.init.zeros_(self.final_modulation.weight)
+            nn.init.zeros_(self.final_modulation.bias)
+        self.out = nn.Linear(d, 3)
+        nn.init.zeros_(self.out.weight)
+        nn.init.zeros_(self.out.bias)
+
+    @property
+    def dtype(self) -> torch.dtype:
+        return self.out.weight.dtype
+
+    @property
+    def condition_dim(self) -> int:
+        """Width of :meth:`condition`'s output: ``d`` (add) or ``6 d depth + 2 d`` (adaln)."""
+        d = self.hidden_dim
+        return d if self.conditioning == "add" else 6 * d * self.depth + 2 * d
+
+    def static_condition(self, context: Tensor, target: Tensor) -> Tensor:
+        """``Proj_vis(f) + MLP_tar(g)`` ``[B, d]`` from the pooled context ``[B, D]`` and target ``[B, 3]``."""
+        return self.proj_vis(context.to(self.dtype)) + self.mlp_tar(target.to(self.dtype))
+
+    def time_embedding(self, tau: Tensor) -> Tensor:
+        """``MLP_tau(Embed(tau))`` ``[..., d]`` for flow times ``tau`` ``[...]`` in ``[0, 1]``."""
+        return self.mlp_tau(timestep_embedding(tau, self.time_dim, self.time_scale).to(self.dtype))
+
+    def condition(self, static: Tensor, time_emb: Tensor) -> Tensor:
+        """Per-time conditioning ``[..., condition_dim]`` from ``static`` and ``time_emb`` (broadcast, ``[..., d]``).
+
+        add: ``LayerNorm(h_tau)``; adaln: every block's ``(shift, scale, gate) x 2`` then the final ``(shift, scale)``
+        from ``SiLU(h_tau)``, concatenated.
+        """
+        h = self.fuse(static + time_emb)
+        if self.conditioning == "add":
+            return self.cond_norm(h)
+        act = F.silu(h)
+        return torch.cat([blk.modulation(act) for blk in self.blocks] + [self.final_modulation(act)], dim=-1)
+
+    def denoise(self, x: Tensor, cond: Tensor) -> Tensor:
+        """Velocity ``[B, N, 3]`` of control points ``x`` ``[B, N, 3]`` under ``cond`` ``[B, condition_dim]``."""
+        tokens = self.w_in(x.to(self.dtype)) + self.pos
+        if self.conditioning == "add":
+            tokens = self.final_norm(self.encoder(tokens + cond.unsqueeze(1)))
+        else:
+            width = 6 * self.hidden_dim
+            for i, blk in enumerate(self.blocks):
+                tokens = blk(tokens, cond[..., i * width : (i + 1) * width])
+            shift, scale = cond[..., self.depth * width :].chunk(2, dim=-1)
+            tokens = modulate(self.final_norm(tokens), shift, scale)
+        return self.out(tokens)
+
+    def forward(self, x: Tensor, tau: Tensor, context: Tensor, target: Tensor) -> Tensor:
+        """The straightforward ``v_theta(X_tau, h_tau)``: ``x`` ``[B, N, 3]``, ``tau`` ``[B]``, context ``[B, D]``."""
+        cond = self.condition(self.static_condition(context, target), self.time_embedding(tau))
+        return self.denoise(x, cond)

@@ -1,0 +1,90 @@
+"""The benchmark in ``--smoke`` mode: every row present with finite positive numbers, the JSON written.
+
+No timing is asserted (the machine is shared); only that each figure was measured and is a sane number.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from dynfly.bench.__main__ import OPT_IN, SECTIONS, run_sections, selected_sections
+from dynfly.bench.settings import BenchSettings
+
+SKIP_REASONS = ("no CUDA device", "opt-in: pass --compile", "the CPU has no native bf16")
+
+
+def _check_rows(rows: list[dict]) -> None:
+    errors = [f"{r['name']}: {r['note']}" for r in rows if r["status"] == "error"]
+    assert not errors, errors
+    for r in rows:
+        if r["status"] == "skipped":
+            assert r["note"].startswith(SKIP_REASONS), r
+            continue
+        assert math.isfinite(r["value"]) and r["value"] > 0, r
+        if r["peer"]:
+            assert math.isfinite(r["peer_value"]) and r["peer_value"] > 0, r
+            assert r["ratio"] == pytest.approx(_expected_ratio(r)), r
+        if r["target"] is not None:
+            assert r["passed"] == (r["ratio"] >= r["target"]), r
+
+
+def _expected_ratio(r: dict) -> float:
+    # latencies (ms) compare floor / measured, throughputs ours / peer
+    return r["peer_value"] / r["value"] if r["unit"] == "ms" else r["value"] / r["peer_value"]
+
+
+def test_section_selection():
+    assert selected_sections("", quality=False) == [s for s in SECTIONS if s not in OPT_IN]
+    assert selected_sections("", quality=True)[-1] == "quality"
+    assert selected_sections("dtw,hardware", quality=False) == ["hardware", "dtw"]
+    with pytest.raises(SystemExit, match="unknown section"):
+        selected_sections("dtw,gpu", quality=False)
+
+
+def test_cheap_sections_in_process():
+    rows = run_sections(["hardware", "dtw", "fitting"], BenchSettings.smoke_run(), log=lambda _m: None)
+    data = [r.to_dict() for r in rows]
+    _check_rows(data)
+    names = [r["name"] for r in data]
+    assert any(n.startswith("copy bandwidth") for n in names)
+    assert sum("vs fastdtw" in n for n in names) == 2 and sum("vs dtaidistance" in n for n in names) == 3
+    fit = next(r for r in data if r["section"] == "4 pseudo-labels")
+    assert fit["details"]["max_abs_diff_vs_scipy_m"] < 1e-4  # the batched labels are scipy's min-norm fit
+
+
+@pytest.mark.slow
+def test_smoke_cli_writes_every_row(tmp_path: Path, session_tmp: Path):
+    out = tmp_path / "bench.json"
+    env = dict(os.environ, DYNFLY_DATA_DIR=str(session_tmp / "bench-data"))
+    proc = subprocess.run(
+        [sys.executable, "-m", "dynfly.bench", "--smoke", "--json", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        env=env,
+    )
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    data = json.loads(out.read_text())
+    assert data["meta"]["mode"] == "smoke"
+    _check_rows(data["rows"])
+    sections = {r["section"] for r in data["rows"] if r["status"] == "ok"}
+    assert sections == {
+        "0 hardware",
+        "1 sampling",
+        "2 training",
+        "3 DTW",
+        "4 pseudo-labels",
+        "5 closed loop",
+        "6 embedded world",
+        "7 peak memory",
+    }
+    sampling = {r["name"] for r in data["rows"] if r["section"] == "1 sampling"}
+    assert {"batch-1 latency fp32", "batch-16 throughput fp32"} <= sampling
+    assert "JSON report" in proc.stdout

@@ -1,0 +1,90 @@
+"""The exported sampler (TorchScript, ONNX) matches eager generation, at another batch size, without dynfly."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import torch
+from ckpt_factory import make_checkpoint
+
+from dynfly import export as export_mod
+from dynfly.motion_layer import MotionLayer
+
+DATA = ["data=openuav", "data.source.root=unused"]
+
+
+@pytest.fixture(scope="module")
+def dit_ckpt(tmp_path_factory):
+    torch.set_num_threads(1)
+    path = tmp_path_factory.mktemp("export") / "dit.ckpt"
+    return make_checkpoint(path, [*DATA, "front_end=oracle", "head=spline_dit", "loss=dyn"])[0]
+
+
+def _inputs(batch: int, seed: int = 3):
+    g = torch.Generator().manual_seed(seed)
+    return (
+        torch.randn(batch, 16, generator=g),
+        torch.randn(batch, 3, generator=g) * 3,
+        torch.randn(batch, 8, 3, generator=g),
+    )
+
+
+def test_torchscript_matches_eager_without_dynfly(dit_ckpt, tmp_path):
+    out = export_mod.main(
+        [f"ckpt_path={dit_ckpt}", "format=torchscript", f"out={tmp_path / 'm.pt'}", "steps=6"]
+    )
+    layer = MotionLayer.from_checkpoint(dit_ckpt)
+    context, target, noise = _inputs(5)  # traced at batch 2, run at 5
+    expected = layer.generate(context, target, steps=6, noise=noise)
+    extra = {"dynfly.json": ""}
+    program = torch.jit.load(str(out), _extra_files=extra)
+    torch.testing.assert_close(program(context, target, noise), expected, atol=1e-5, rtol=1e-4)
+    meta = json.loads(extra["dynfly.json"])
+    assert meta["steps"] == 6 and meta["inputs"]["noise"] == ["B", 8, 3] and meta["horizon"] == 7
+    # a fresh interpreter where `import dynfly` fails still runs the file
+    np.save(tmp_path / "ctx.npy", context.numpy())
+    np.save(tmp_path / "tgt.npy", target.numpy())
+    np.save(tmp_path / "noise.npy", noise.numpy())
+    code = (
+        "import sys; sys.modules['dynfly'] = None\n"
+        "import numpy as np, torch\n"
+        f"p = torch.jit.load({str(out)!r})\n"
+        f"a = [torch.from_numpy(np.load({str(tmp_path)!r} + f'/{{n}}.npy')) for n in ('ctx', 'tgt', 'noise')]\n"
+        f"np.save({str(tmp_path / 'ts_out.npy')!r}, p(*a).numpy())\n"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True, timeout=120)
+    np.testing.assert_allclose(np.load(tmp_path / "ts_out.npy"), expected.numpy(), atol=1e-5, rtol=1e-4)
+
+
+def test_onnx_matches_eager(dit_ckpt, tmp_path):
+    ort = pytest.importorskip("onnxruntime")
+    layer = MotionLayer.from_checkpoint(dit_ckpt)
+    path = export_mod.export(layer, tmp_path / "m.onnx", format="onnx", steps=4, opset=17)
+    context, target, noise = _inputs(3)
+    expected = layer.generate(context, target, steps=4, noise=noise).numpy()
+    session = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
+    assert [i.name for i in session.get_inputs()] == ["context", "target", "noise"]
+    (got,) = session.run(None, {"context": context.numpy(), "target": target.numpy(), "noise": noise.numpy()})
+    np.testing.assert_allclose(got, expected, atol=1e-4, rtol=1e-4)
+
+
+def test_deterministic_head_exports_without_noise(tmp_path):
+    path, _ = make_checkpoint(tmp_path / "mlp.ckpt", [*DATA, "front_end=oracle", "head=mlp", "loss=no_dyn"])
+    layer = MotionLayer.from_checkpoint(path)
+    out = export_mod.export(layer, tmp_path / "mlp.pt")
+    context, target, _ = _inputs(4)
+    torch.testing.assert_close(torch.jit.load(str(out))(context, target), layer.generate(context, target))
+
+
+def test_bad_export_arguments(dit_ckpt, tmp_path):
+    layer = MotionLayer.from_checkpoint(dit_ckpt)
+    with pytest.raises(ValueError, match="format='tflite'"):
+        export_mod.export(layer, tmp_path / "x", format="tflite")
+    with pytest.raises(ValueError, match="opset >= 17"):
+        export_mod.export(layer, tmp_path / "x", format="onnx", opset=13)
+    with pytest.raises(SystemExit, match="unknown argument"):
+        export_mod.main([f"ckpt_path={dit_ckpt}", "out=x", "fromat=onnx"])

@@ -1,0 +1,81 @@
+"""The precomputed-features format: write -> read with the schema keys, shards, fractions and clear errors."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+import torch
+
+from dynfly.data import schema
+from dynfly.data.datamodule import DynflyDataModule
+from dynfly.data.features import FeaturesSource, FeaturesWriter
+
+
+def _batch(n: int, episode: list[int], d=(4, 8)) -> dict[str, torch.Tensor]:
+    g = torch.Generator().manual_seed(n)
+    wp = torch.randn(n, 7, 3, generator=g)
+    return {
+        schema.CONTEXT: torch.randn(n, *d, generator=g),
+        schema.PRED_TARGET: torch.randn(n, 3, generator=g),
+        schema.WAYPOINTS: wp,
+        schema.TARGET: wp[:, 4],
+        schema.EPISODE: torch.tensor(episode),
+        schema.FRAME: torch.arange(n),
+    }
+
+
+@pytest.fixture()
+def features(tmp_path):
+    writer = FeaturesWriter(tmp_path / "f", horizon=7, shard_size=3, info={"checkpoint": "x.ckpt"})
+    a, b = _batch(3, [0, 0, 1]), _batch(5, [1, 1, 0, 2, 2])
+    writer.add("train", a, ["ep/a", "ep/b"])
+    writer.add("train", b, ["ep/b", "ep/c", "ep/d"])  # indices into this batch's own id list
+    writer.add("test_seen", _batch(2, [0, 0]), ["ep/z"])
+    return writer.close(), a, b
+
+
+def test_round_trip_values_and_episode_ids(features):
+    path, a, b = features
+    manifest = json.loads((path / "manifest.json").read_text())
+    assert manifest["context_shape"] == [4, 8] and manifest["horizon"] == 7
+    assert len(manifest["splits"]["train"]) == 2  # flushed after 3 and after 8 samples
+    src = FeaturesSource(path)
+    ds = src.dataset("train", horizon=7, history=4)
+    assert len(ds) == 8 and ds.episode_ids == ["ep/a", "ep/b", "ep/c", "ep/d"]
+    names = [ds.episode_ids[int(ds[i][schema.EPISODE])] for i in range(8)]
+    assert names == ["ep/a", "ep/a", "ep/b", "ep/c", "ep/c", "ep/b", "ep/d", "ep/d"]
+    torch.testing.assert_close(ds[4][schema.CONTEXT], b[schema.CONTEXT][1])
+    torch.testing.assert_close(ds[0][schema.WAYPOINTS], a[schema.WAYPOINTS][0])
+    dm = DynflyDataModule(src, horizon=7, history=4, batch_size=8)
+    batch = next(iter(dm.train_dataloader()))
+    assert batch[schema.CONTEXT].shape == (8, 4, 8) and batch[schema.PRED_TARGET].shape == (8, 3)
+    assert src.episodes("train") == [] and src.world() is None
+
+
+def test_fraction_keeps_whole_episodes(features):
+    src = FeaturesSource(features[0])
+    half = src.dataset("train", 7, 4, fraction=0.5)
+    kept = {half.episode_ids[int(half[i][schema.EPISODE])] for i in range(len(half))}
+    assert len(kept) == 2 and len(half) in (3, 4, 5)
+    with pytest.raises(ValueError, match=r"data\.fraction"):
+        src.dataset("train", 7, 4, fraction=1.5)
+
+
+def test_errors_name_the_file_and_setting(features, tmp_path):
+    path = features[0]
+    src = FeaturesSource(path)
+    with pytest.raises(ValueError, match=r"data\.horizon=8 but the features .* hold horizon 7"):
+        src.dataset("train", 8, 4)
+    with pytest.raises(ValueError, match=r"no features for split 'val'; available: test_seen, train"):
+        src.dataset("val", 7, 4)
+    with pytest.raises(FileNotFoundError, match=r"data\.source\.path=.*no manifest\.json"):
+        FeaturesSource(tmp_path / "nothing")
+    manifest = json.loads((path / "manifest.json").read_text())
+    manifest["context_shape"] = [4, 9]
+    (path / "manifest.json").write_text(json.dumps(manifest))
+    with pytest.raises(
+        ValueError,
+        match=r"train-00000\.safetensors: tensor 'context' has shape \(3, 4, 8\), expected \(3, 4, 9\)",
+    ):
+        FeaturesSource(path).dataset("train", 7, 4)

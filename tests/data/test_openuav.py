@@ -1,0 +1,191 @@
+"""The OpenUAV loader on a small tree written in the documented format: frames, depth, splits, bad records."""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+
+import numpy as np
+import pytest
+from openuav_tree import straight, write_episode
+
+from dynfly.data import schema
+from dynfly.data.datamodule import DynflyDataModule
+from dynfly.data.openuav import OpenUAVFormatError, OpenUAVSource
+
+YAW90 = [0.0, 0.0, math.sin(math.pi / 4), math.cos(math.pi / 4)]  # heading east
+LEVEL = [0.0, 0.0, 0.0, 1.0]
+
+
+@pytest.fixture()
+def tree(tmp_path):
+    # drone heading east (yaw 90) flying north: the path runs to its left
+    north = write_episode(
+        tmp_path,
+        "NewYorkCity",
+        "a",
+        *straight(31, np.array([0, 0, -10.0]), np.array([1.0, 0, 0]), YAW90),
+        [30, 0, -10],
+    )
+    long = write_episode(
+        tmp_path,
+        "Carla_Town03",
+        "b",
+        *straight(301, np.array([0, 0, -5.0]), np.array([0, 1.0, 0]), LEVEL),
+        [0, 300, -5],
+        every=50,
+    )
+    obj = write_episode(
+        tmp_path,
+        "BrushifyUrban",
+        "c",
+        *straight(21, np.array([0, 0, -5.0]), np.array([0, 0, -1.0]), LEVEL),
+        [0, 0, -25],
+    )
+    (tmp_path / "trainset.json").write_text(json.dumps([{"json": str(north), "frame": f} for f in range(6)]))
+    (tmp_path / "seen_valset.json").write_text(json.dumps([{"json": str(north), "frame": 0}]))
+    unseen = [
+        {"json": str(long), "frame": 0},
+        {"json": str(long), "frame": 2},
+        {"json": str(obj), "frame": 1},
+    ]
+    (tmp_path / "unseen_valset.json").write_text(json.dumps(unseen))
+    return tmp_path
+
+
+def test_yaw_90_puts_north_on_the_left(tree):
+    src = OpenUAVSource(tree)
+    sample = src.dataset("train", horizon=7, history=4)[0]
+    # world point 1..7 m north of a drone facing east -> body y = -1..-7 (left), x = 0, z = 0
+    expected = np.stack([np.zeros(7), -np.arange(1, 8), np.zeros(7)], axis=-1)
+    np.testing.assert_allclose(sample[schema.WAYPOINTS], expected, atol=1e-6)
+    np.testing.assert_allclose(sample[schema.TARGET], expected[4], atol=1e-6)
+    np.testing.assert_allclose(sample[schema.POSE], [0, 0, -10, *YAW90], atol=1e-6)
+    later = src.dataset("train", horizon=7, history=4)[2]  # image frame 2 = log frame 10
+    # past positions (image frames 0 and 1: 10 m and 5 m south) lie to the right: body y = +10, +5
+    np.testing.assert_allclose(later[schema.HISTORY][-2:], [[0, 10, 0], [0, 5, 0]], atol=1e-6)
+    assert later[schema.HISTORY_MASK].tolist() == [False, False, True, True]
+
+
+def test_depth_pngs_are_metres_and_resized(tree):
+    sample = OpenUAVSource(tree, view_size=16).dataset("train", 7, 4)[0]
+    depth = sample[schema.DEPTH]
+    assert depth.shape == (5, 16, 16) and sample[schema.SEMANTIC].shape == (5, 16, 16)
+    np.testing.assert_allclose(depth[:, :8, :8], 51 / 2.55, rtol=1e-6)  # 20 m quarter
+    np.testing.assert_allclose(depth[:, 8:, 8:], 100.0, rtol=1e-6)
+    assert (sample[schema.SEMANTIC] == schema.SEMANTIC_NONE).all()
+    no_depth = OpenUAVSource(tree, load_depth=False).dataset("train", 7, 4)[0]
+    assert no_depth[schema.DEPTH].shape == (5, 1, 1)
+
+
+def test_episode_fields_and_splits(tree):
+    src = OpenUAVSource(tree)
+    (ep,) = src.episodes("train")
+    assert ep.episode_id == "NewYorkCity/a" and ep.map_name == "NewYorkCity"
+    assert ep.instruction.startswith("There is a target") and "<image>" not in ep.instruction
+    assert ep.object_category == "car" and ep.extras["descriptions"] == ["A red car.", "A small red car."]
+    np.testing.assert_allclose(ep.target_position, [30, 0, -10])
+    assert ep.image_index.tolist() == [0, 5, 10, 15, 20, 25, 30] and ep.difficulty == "easy"
+    assert [e.episode_id for e in src.episodes("unseen_map")] == ["Carla_Town03/b"]
+    assert [e.episode_id for e in src.episodes("unseen_object")] == ["BrushifyUrban/c"]
+    assert src.episodes("unseen_map")[0].difficulty == "hard"  # 300 m > 250 m
+    assert len(src.dataset("unseen_map", 7, 4)) == 2 and len(src.dataset("test_seen", 7, 4)) == 1
+    assert src.world() is None
+    dm = DynflyDataModule(src, horizon=7, history=4, batch_size=4)
+    dm.setup("fit")
+    batch = next(iter(dm.train_dataloader()))
+    assert batch[schema.WAYPOINTS].shape == (4, 7, 3) and batch[schema.HISTORY_DEPTH].shape == (
+        4,
+        4,
+        5,
+        16,
+        16,
+    )
+
+
+def _break(tree, rel, mutate):
+    path = tree / rel
+    data = json.loads(path.read_text())
+    mutate(data)
+    path.write_text(json.dumps(data))
+
+
+def test_malformed_records_are_skipped_and_reported(tree, caplog):
+    _break(tree, "Carla_Town03/b/merged_data.json", lambda d: d.pop("index"))
+    _break(tree, "BrushifyUrban/c/merged_data.json", lambda d: d.__setitem__("length", 99))
+    (tree / "NewYorkCity/a/mark.json").write_text("{not json")
+    with caplog.at_level(logging.WARNING, logger="dynfly.data.openuav"):
+        src = OpenUAVSource(tree)
+        for split in ("train", "unseen_map", "unseen_object"):
+            assert len(src.dataset(split, 7, 4)) == 0
+    reasons = {(s.file.split("/")[-3] + "/" + s.file.split("/")[-1], s.field): s.reason for s in src.skipped}
+    assert reasons[("Carla_Town03/merged_data.json", "index")] == "missing"
+    assert reasons[("BrushifyUrban/merged_data.json", "length")] == "99 != len(index) = 5"
+    assert reasons[("NewYorkCity/mark.json", "mark")].startswith("bad json")
+    assert src.summary()["train"] == {
+        "episodes": 0,
+        "samples": 0,
+        "skipped_entries": 6,
+        "skipped_episodes": 1,
+    }
+    assert src.summary()["unseen_map"]["skipped_entries"] == 3  # both unseen episodes are unreadable
+    assert any("mark.json" in r.message and "bad json" in r.message for r in caplog.records)
+
+
+def test_wrong_vector_length_and_bad_entries(tree):
+    _break(
+        tree,
+        "NewYorkCity/a/merged_data.json",
+        lambda d: d["trajectory_raw_detailed"][3].__setitem__("position", [1, 2]),
+    )
+    split = json.loads((tree / "unseen_valset.json").read_text())
+    split += [
+        {"json": "Carla_Town03/b/merged_data.json"},
+        {"json": "Carla_Town03/b/merged_data.json", "frame": 40},
+    ]
+    (tree / "unseen_valset.json").write_text(json.dumps(split))
+    src = OpenUAVSource(tree)
+    assert len(src.dataset("train", 7, 4)) == 0
+    assert len(src.dataset("unseen_map", 7, 4)) == 2
+    fields = {s.field: s.reason for s in src.skipped}
+    assert fields["trajectory_raw_detailed[3].position"].startswith(
+        "expected a list of 3 numbers, got length 2"
+    )
+    assert fields["[3].frame"] == "missing"
+    assert (
+        "frame 40 out of range: the episode has 7 image frames"
+        in fields["frame of Carla_Town03/b/merged_data.json"]
+    )
+
+
+def test_strict_mode_raises_with_file_and_field(tree):
+    _break(
+        tree,
+        "NewYorkCity/a/merged_data.json",
+        lambda d: d["trajectory_raw_detailed"][3].__setitem__("orientation", [0, 0, 1]),
+    )
+    with pytest.raises(
+        OpenUAVFormatError,
+        match=r"NewYorkCity/a/merged_data\.json: field 'trajectory_raw_detailed\[3\]\.orientation': expected a list of 4 numbers, got length 3",
+    ):
+        OpenUAVSource(tree, strict=True).dataset("train", 7, 4)
+    _break(
+        tree,
+        "NewYorkCity/a/merged_data.json",
+        lambda d: d["trajectory_raw_detailed"][3].__setitem__("orientation", LEVEL),
+    )
+    (tree / "NewYorkCity/a/frontcamera_depth/000005.png").unlink()
+    with pytest.raises(
+        OpenUAVFormatError, match=r"000005\.png: field 'front image of frame 1': file not found"
+    ):
+        OpenUAVSource(tree, strict=True).dataset("test_seen", 7, 4)
+
+
+def test_bad_settings(tree):
+    with pytest.raises(FileNotFoundError, match=r"data\.source\.root"):
+        OpenUAVSource(tree / "missing")
+    with pytest.raises(ValueError, match="split_files: unknown key 'tests'"):
+        OpenUAVSource(tree, split_files={"tests": "x.json"})
+    with pytest.raises(OpenUAVFormatError, match=r"split_files\.val.*file not found"):
+        OpenUAVSource(tree, split_files={"val": "nothing.json"}).dataset("val", 7, 4)

@@ -1,0 +1,236 @@
+"""Spline-DiT: pseudo-labels, the fast sampler against the eager one, bf16 inference, caches, CUDA graphs."""
+
+from __future__ import annotations
+
+import copy
+import pickle
+
+import numpy as np
+import pytest
+import torch
+from heads_helpers import CONTEXT_DIM, HORIZON, TINY, expert_waypoints
+
+from dynfly.heads import SplineDiTHead
+from dynfly.motion import bspline
+from dynfly.types import Intent
+
+#: fast (hoisted, batched-over-the-grid) sampler vs the eager one, fp32: only summation order differs
+FAST_ATOL = 1e-5
+#: bf16 weights vs fp32, relative to the output scale (bf16 keeps 8 mantissa bits, ~0.4% per rounding)
+BF16_RTOL = 5e-2
+
+
+def _randomised(head: SplineDiTHead, seed: int = 0) -> SplineDiTHead:
+    """Non-zero weights everywhere (the zero-initialised output layers would hide every difference)."""
+    gen = torch.Generator().manual_seed(seed)
+    with torch.no_grad():
+        for p in head.parameters():
+            p.copy_(torch.randn(p.shape, generator=gen) * 0.15)
+    return head.eval()
+
+
+def _intent(batch: int = 5, tokens: int | None = 3, seed: int = 1) -> Intent:
+    gen = torch.Generator().manual_seed(seed)
+    shape = (batch, tokens, CONTEXT_DIM) if tokens else (batch, CONTEXT_DIM)
+    return Intent(torch.randn(shape, generator=gen), torch.randn(batch, 3, generator=gen) * 3)
+
+
+def _noise(batch: int = 5, n_ctrl: int = 8, seed: int = 2) -> torch.Tensor:
+    return torch.randn(batch, n_ctrl, 3, generator=torch.Generator().manual_seed(seed))
+
+
+def test_pseudo_labels_are_the_pinv_fit() -> None:
+    head = SplineDiTHead(CONTEXT_DIM, HORIZON, **TINY)
+    expert = expert_waypoints(4)
+    phi = bspline.basis_matrix(8, 3, HORIZON, dtype=torch.float64).numpy()
+    expected = np.einsum("nt,btc->bnc", np.linalg.pinv(phi), expert.double().numpy())
+    np.testing.assert_allclose(head.pseudo_labels(expert).numpy(), expected, atol=1e-5)
+    torch.testing.assert_close(
+        bspline.decode(head.pseudo_labels(expert), head.basis), expert, atol=1e-5, rtol=0
+    )
+
+
+def test_untrained_head_predicts_zero_velocity() -> None:
+    """Zero-initialised output: every step keeps the noise, so the trajectory is the decoded noise."""
+    head = SplineDiTHead(CONTEXT_DIM, HORIZON, **TINY).eval()
+    noise = _noise()
+    out = head.generate(_intent(), noise=noise)
+    torch.testing.assert_close(out, bspline.decode(noise, head.basis))
+
+
+@pytest.mark.parametrize("conditioning", ["add", "adaln"])
+@pytest.mark.parametrize("solver", ["euler", "midpoint", "heun"])
+def test_fast_path_equals_eager_path(conditioning: str, solver: str) -> None:
+    head = _randomised(SplineDiTHead(CONTEXT_DIM, HORIZON, solver=solver, conditioning=conditioning, **TINY))
+    intent, noise = _intent(), _noise()
+    eager = head.generate_eager(intent, noise=noise)
+    fast = head.generate(intent, noise=noise)
+    assert eager.abs().max() > 0.5  # a non-trivial trajectory
+    torch.testing.assert_close(fast, eager, atol=FAST_ATOL, rtol=0)
+    torch.testing.assert_close(
+        head.generate(intent, noise=noise, steps=3),
+        head.generate_eager(intent, noise=noise, steps=3),
+        atol=FAST_ATOL,
+        rtol=0,
+    )
+
+
+def test_velocity_method_is_one_network_forward() -> None:
+    head = _randomised(SplineDiTHead(CONTEXT_DIM, HORIZON, conditioning="adaln", **TINY))
+    intent, x = _intent(), _noise()
+    tau = torch.tensor([0.0, 0.1, 0.5, 0.9, 1.0])
+    context = intent.context.mean(dim=1)
+    with torch.no_grad():
+        expected = head.net(x, tau, context, intent.target)
+        got = head.velocity(x, tau, head.static_condition(intent))
+    torch.testing.assert_close(got, expected)
+
+
+@pytest.mark.parametrize("conditioning", ["add", "adaln"])
+def test_bf16_inference_is_close_to_fp32(conditioning: str) -> None:
+    head = _randomised(SplineDiTHead(CONTEXT_DIM, HORIZON, conditioning=conditioning, **TINY))
+    intent, noise = _intent(), _noise()
+    fp32 = head.generate(intent, noise=noise)
+    head.inference_dtype = "bfloat16"
+    bf16 = head.generate(intent, noise=noise)
+    assert bf16.dtype == torch.float32
+    assert head.inference_net().dtype == torch.bfloat16 and head.net.dtype == torch.float32
+    scale = fp32.abs().max().item()
+    assert 0 < (bf16 - fp32).abs().max().item() < BF16_RTOL * scale
+    # the bf16 copy is not part of the module: not in the state dict, not among the parameters
+    assert all(p.dtype == torch.float32 for p in head.parameters())
+    assert set(head.state_dict()) == {k for k, _ in head.named_parameters()}
+    with torch.inference_mode():  # the way Lightning runs validation / prediction
+        torch.testing.assert_close(head.generate(intent, noise=noise), bf16)
+
+
+def test_caches_follow_weight_updates(tiny_batch) -> None:
+    """After an optimiser step the cached time embeddings and the bf16 copy are rebuilt."""
+    intent, expert = tiny_batch
+    head = _randomised(SplineDiTHead(CONTEXT_DIM, HORIZON, **TINY)).train()
+    noise = _noise(batch=8)
+    head.generate(intent, noise=noise)
+    head.inference_dtype = "bfloat16"
+    head.generate(intent, noise=noise)
+    before_copy = head.inference_net()
+    opt = torch.optim.Adam(head.parameters(), lr=1e-2)
+    head.loss(intent, expert)["loss"].backward()
+    opt.step()
+    head.eval()
+    assert head.inference_net() is not before_copy
+    head.inference_dtype = "float32"
+    torch.testing.assert_close(
+        head.generate(intent, noise=noise), head.generate_eager(intent, noise=noise), atol=FAST_ATOL, rtol=0
+    )
+    # loading weights in place also refreshes the caches
+    other = _randomised(SplineDiTHead(CONTEXT_DIM, HORIZON, **TINY), seed=5)
+    head.load_state_dict(other.state_dict())
+    torch.testing.assert_close(
+        head.generate(intent, noise=noise), other.generate(intent, noise=noise), atol=FAST_ATOL, rtol=0
+    )
+
+
+def test_token_context_is_pooled() -> None:
+    head = _randomised(SplineDiTHead(CONTEXT_DIM, HORIZON, **TINY))
+    tokens = _intent(tokens=4)
+    pooled = Intent(tokens.context.mean(dim=1), tokens.target)
+    noise = _noise()
+    torch.testing.assert_close(head.generate(tokens, noise=noise), head.generate(pooled, noise=noise))
+
+
+def test_generation_is_deterministic_given_noise_and_random_without() -> None:
+    head = _randomised(SplineDiTHead(CONTEXT_DIM, HORIZON, **TINY))
+    intent, noise = _intent(), _noise()
+    torch.testing.assert_close(head.generate(intent, noise=noise), head.generate(intent, noise=noise))
+    assert not torch.allclose(head.generate(intent), head.generate(intent))
+
+
+@pytest.mark.parametrize("n_ctrl", [2, 4, 8, 12])
+def test_control_point_counts_construct_and_generate(n_ctrl: int, tiny_batch) -> None:
+    intent, expert = tiny_batch
+    head = SplineDiTHead(CONTEXT_DIM, HORIZON, n_ctrl=n_ctrl, **TINY)
+    assert head.degree == min(3, n_ctrl - 1)
+    assert head.generate(intent).shape == (8, HORIZON, 3)
+    assert torch.isfinite(head.loss(intent, expert)["loss"])
+
+
+def test_bad_settings_are_clear_errors() -> None:
+    with pytest.raises(ValueError, match=r"head\.degree=8 with head\.n_ctrl=8"):
+        SplineDiTHead(CONTEXT_DIM, HORIZON, n_ctrl=8, degree=8, **TINY)
+    with pytest.raises(ValueError, match=r"head\.solver='rk45'.*euler, midpoint, heun"):
+        SplineDiTHead(CONTEXT_DIM, HORIZON, solver="rk45", **TINY)
+    with pytest.raises(ValueError, match=r"head\.conditioning='cross'.*add, adaln"):
+        SplineDiTHead(CONTEXT_DIM, HORIZON, conditioning="cross", **TINY)
+    with pytest.raises(ValueError, match=r"head\.inference_dtype='float16'.*float32, bfloat16"):
+        SplineDiTHead(CONTEXT_DIM, HORIZON, inference_dtype="float16", **TINY)
+    with pytest.raises(ValueError, match=r"head\.hidden_dim=30 must be divisible by head\.heads=4"):
+        SplineDiTHead(CONTEXT_DIM, HORIZON, hidden_dim=30, depth=1, heads=4)
+    with pytest.raises(ValueError, match=r"head\.fit_method='qr'"):
+        SplineDiTHead(CONTEXT_DIM, HORIZON, fit_method="qr", **TINY)
+    head = SplineDiTHead(CONTEXT_DIM, HORIZON, **TINY)
+    with pytest.raises(ValueError, match=r"noise must be \[B, n_ctrl, 3\] = \(5, 8, 3\), got \(5, 7, 3\)"):
+        head.generate(_intent(), noise=torch.zeros(5, 7, 3))
+    with pytest.raises(ValueError, match=r"expected \[B, 16\] or \[B, M, 16\].*front_end\.context_dim"):
+        head.generate(Intent(torch.zeros(5, 12), torch.zeros(5, 3)))
+    with pytest.raises(ValueError, match=r"expert waypoints must be \[B, 7, 3\]"):
+        head.loss(_intent(), torch.zeros(5, 6, 3))
+    with pytest.raises(ValueError, match=r"head\.steps=0"):
+        head.generate(_intent(), steps=0)
+
+
+needs_cuda = pytest.mark.skipif(not torch.cuda.is_available(), reason="needs CUDA")
+
+
+@needs_cuda
+@pytest.mark.parametrize("inference_dtype", ["float32", "bfloat16"])
+@pytest.mark.parametrize("conditioning", ["add", "adaln"])
+def test_cuda_graph_equals_the_fast_path(inference_dtype: str, conditioning: str) -> None:
+    head = _randomised(
+        SplineDiTHead(
+            CONTEXT_DIM,
+            HORIZON,
+            conditioning=conditioning,
+            solver="heun",
+            inference_dtype=inference_dtype,
+            **TINY,
+        )
+    ).cuda()
+    intent = _intent()
+    intent = Intent(intent.context.cuda(), intent.target.cuda())
+    noise = _noise().cuda()
+    plain = head.generate(intent, noise=noise)
+    head.cuda_graph = True
+    graphed = head.generate(intent, noise=noise)
+    torch.testing.assert_close(graphed, plain, atol=1e-5, rtol=0)
+    # a replay with new inputs of the same shape uses them
+    noise2 = _noise(seed=9).cuda()
+    head.cuda_graph = False
+    plain2 = head.generate(intent, noise=noise2)
+    head.cuda_graph = True
+    torch.testing.assert_close(head.generate(intent, noise=noise2), plain2, atol=1e-5, rtol=0)
+    assert len(head._graphs) == 1
+
+
+@needs_cuda
+def test_fast_sampler_makes_no_host_synchronisation() -> None:
+    head = _randomised(SplineDiTHead(CONTEXT_DIM, HORIZON, conditioning="adaln", **TINY)).cuda()
+    intent = _intent()
+    intent = Intent(intent.context.cuda(), intent.target.cuda())
+    noise = _noise().cuda()
+    head.generate(intent, noise=noise)  # fill the caches
+    torch.cuda.synchronize()
+    torch.cuda.set_sync_debug_mode("error")
+    try:
+        head.generate(intent, noise=noise)
+    finally:
+        torch.cuda.set_sync_debug_mode("default")
+
+
+def test_copies_leave_the_inference_caches_behind() -> None:
+    head = _randomised(SplineDiTHead(CONTEXT_DIM, HORIZON, inference_dtype="bfloat16", **TINY))
+    intent, noise = _intent(), _noise()
+    out = head.generate(intent, noise=noise)
+    assert head._cast_net is not None and head._time_cache
+    for clone in (copy.deepcopy(head), pickle.loads(pickle.dumps(head))):
+        assert clone._cast_net is None and clone._time_cache == {}
+        torch.testing.assert_close(clone.generate(intent, noise=noise), out)

@@ -1,0 +1,123 @@
+"""Every sweep file composes through conf/, expands to the expected jobs, and each job composes to its variant."""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import pytest
+from hydra import compose, initialize_config_dir
+from hydra.core.global_hydra import GlobalHydra
+from omegaconf import DictConfig, OmegaConf
+
+from dynfly.aggregate import expected_jobs, split_override
+from dynfly.paper_tables import PAPER_TABLES
+
+REPO = Path(__file__).resolve().parents[2]
+SWEEPS = REPO / "sweeps"
+# name -> number of jobs (swept values x 3 seeds)
+EXPECTED = {
+    "components": 12,
+    "control_points": 12,
+    "dyn_strength": 12,
+    "data_fraction": 15,
+    "compatibility": 6,
+    "main": 18,
+}
+
+
+def compose_sweep(name: str, overrides: list[str] | None = None) -> DictConfig:
+    GlobalHydra.instance().clear()
+    try:
+        with initialize_config_dir(version_base="1.3", config_dir=str(SWEEPS)):
+            return compose(config_name=name, overrides=overrides or [], return_hydra_config=True)
+    finally:
+        GlobalHydra.instance().clear()
+
+
+def test_every_sweep_file_is_listed() -> None:
+    assert sorted(p.stem for p in SWEEPS.glob("*.yaml")) == sorted(EXPECTED)
+
+
+@pytest.mark.parametrize("name", sorted(EXPECTED))
+def test_header_names_the_paper_result(name: str) -> None:
+    text = (SWEEPS / f"{name}.yaml").read_text()
+    assert text.startswith("# Reproduces the paper's")
+    assert re.search(r"(Table|Figure) (tab|fig):\w+", text.split("defaults:")[0])
+    assert f"-cd sweeps -cn {name}" in text
+
+
+@pytest.mark.parametrize("name", sorted(EXPECTED))
+def test_sweep_composes_and_expands(name: str) -> None:
+    cfg = compose_sweep(name)
+    assert cfg.hydra.mode.name == "MULTIRUN"
+    assert list(cfg.hydra.searchpath) == ["pkg://dynfly.conf"]
+    assert cfg.hydra.callbacks.aggregate._target_ == "dynfly.aggregate.AggregateCallback"
+    assert str(cfg.hydra.sweeper.params.seed) == "0,1,2"
+    jobs = expected_jobs(cfg)
+    assert len(jobs) == EXPECTED[name] == len(set(jobs))
+    # the sweep folder may depend on nothing a job changes (experiments set task_name)
+    sweep_dir = OmegaConf.to_container(cfg.hydra.sweep, resolve=False)["dir"]
+    assert set(re.findall(r"\$\{([^:}]+)", sweep_dir)) <= {"paths.log_dir", "now"}
+    assert "%f" in sweep_dir
+    # every row of the table selects swept values, and every swept combination has a row
+    table = cfg.dynfly_table
+    pairs = {split_override(o) for job in jobs for o in job}
+    rows = OmegaConf.to_container(table.rows)
+    for label, selector in rows.items():
+        for key, value in selector.items():
+            assert (key.lstrip("+"), str(value)) in pairs, (
+                f"{name}: row {label!r} selects {key}={value}, not swept"
+            )
+    for spec in table.tables:
+        assert spec.get("paper") is None or spec.paper in PAPER_TABLES
+    assert len(rows) * 3 == EXPECTED[name]
+
+
+@pytest.mark.parametrize("name", sorted(EXPECTED))
+def test_every_job_composes(name: str) -> None:
+    jobs = expected_jobs(compose_sweep(name))
+    for job in jobs[::3]:  # one seed of each variant: seeds differ only in `seed`
+        cfg = compose_sweep(name, list(job))
+        for override in job:
+            key, value = split_override(override)
+            if key in ("experiment", "variant", "loss", "head", "front_end"):
+                assert OmegaConf.select(cfg, f"hydra.runtime.choices.{key}") == value, (name, override)
+            else:
+                assert str(OmegaConf.select(cfg, key)) == value, (name, override)
+
+
+def test_variants_mean_what_the_rows_say() -> None:
+    def job(name: str, *overrides: str) -> DictConfig:
+        return compose_sweep(name, [*overrides, "seed=0"])
+
+    assert job("data_fraction", "+variant=dynfly_25").data.fraction == 0.25
+    assert job("data_fraction", "+variant=expert").policy == "expert"
+    assert job("data_fraction", "+variant=fixed_action").head._target_.endswith("FixedHead")
+    assert job("data_fraction", "+variant=random_action").head._target_.endswith("RandomHead")
+    weak = job("dyn_strength", "loss=weak_dyn").loss
+    assert (weak.vel, weak.acc, weak.head) == (0.1, 0.025, 0.025)
+    assert job("control_points", "head.n_ctrl=12").head.n_ctrl == 12
+    main = job("main", "front_end=spatialfly", "head=bspline")
+    assert main.hydra.runtime.choices.front_end == "spatialfly" and main.head._target_.endswith("BSplineHead")
+
+
+def test_command_line_sweeps_and_launchers_compose() -> None:
+    cfg = compose_sweep("components", ["debug=fast", "hydra/launcher=joblib"])
+    assert cfg.hydra.launcher._target_.endswith("JoblibLauncher")
+    # a command-line sweep (recorded in hydra.overrides.task of multirun.yaml) replaces the file's seeds
+    cfg = compose_sweep("components", ["debug=fast"])
+    cfg.hydra.overrides.task = ["seed=0,1", "debug=fast"]
+    jobs = expected_jobs(cfg)
+    assert len(jobs) == 8 and all(
+        any(o in ("seed=0", "seed=1") for o in j) and "debug=fast" in j for j in jobs
+    )
+
+
+def test_the_package_search_path_is_available() -> None:
+    """``pkg://dynfly.conf`` needs ``dynfly/conf`` to be a regular package (Hydra looks for its __init__.py)."""
+    from hydra._internal.core_plugins.importlib_resources_config_source import ImportlibResourcesConfigSource
+
+    source = ImportlibResourcesConfigSource(provider="test", path="pkg://dynfly.conf")
+    assert source.available(), "pkg://dynfly.conf is not a package: add an empty conf/__init__.py"
+    assert source.is_config("train")

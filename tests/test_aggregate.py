@@ -1,0 +1,264 @@
+"""dynfly.aggregate on hand-written sweep folders: means, stds, n, missing / failed jobs, reruns, outputs."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import shlex
+from pathlib import Path
+
+import pytest
+from hydra._internal.core_plugins.basic_sweeper import BasicSweeper
+from hydra.core.override_parser.overrides_parser import OverridesParser
+from omegaconf import OmegaConf
+
+from dynfly.aggregate import AggregateCallback, aggregate, main
+
+# (experiment, seed) -> (SR, NE) of a finished job; "failed" = folder without metrics.json,
+# "status" = metrics.json with status != ok; (b, 2) never ran at all.
+JOBS = {
+    ("a", 0): (10.0, 50.0),
+    ("a", 1): (20.0, 40.0),
+    ("a", 2): "failed",
+    ("b", 0): (30.0, 30.0),
+    ("b", 1): "status",
+}
+
+
+def write_sweep(
+    root: Path, *, figure: bool = False, with_table: bool = True, key: str = "+experiment", values=("a", "b")
+) -> Path:
+    """A sweep over ``key`` in ``values`` x seed 0,1,2 whose jobs end as listed in JOBS (a/b = values)."""
+    sweep = root / "sweep"
+    rename = dict(zip(("a", "b"), values))
+    sweep.mkdir()
+    multirun = {
+        "seed": 0,
+        "hydra": {
+            "sweep": {"dir": str(sweep), "subdir": "${hydra.job.num}"},
+            "sweeper": {
+                "_target_": "hydra._internal.core_plugins.basic_sweeper.BasicSweeper",
+                "max_batch_size": None,
+                "params": {key: ",".join(values), "seed": "0,1,2"},
+            },
+            "callbacks": {"aggregate": {"_target_": "dynfly.aggregate.AggregateCallback", "sweep_dir": None}},
+            "overrides": {
+                "hydra": ["hydra/launcher=joblib", "hydra.sweeper.params.seed=0,1,2"],
+                "task": ["debug=fast"],
+            },
+            "job": {"name": "train", "config_name": "components"},
+            "runtime": {
+                "choices": {"data": "embedded"},
+                "config_sources": [
+                    {"path": "hydra.conf", "schema": "pkg", "provider": "hydra"},
+                    {"path": str(root / "src" / "conf"), "schema": "file", "provider": "main"},
+                    {"path": str(root / "sweeps"), "schema": "file", "provider": "command-line"},
+                ],
+            },
+        },
+    }
+    if with_table:
+        multirun["dynfly_table"] = {
+            "name": "fake",
+            "rows": {"Variant A": {key: values[0]}, "Variant B": {key: values[1]}, "Variant C": {key: "c"}},
+            "tables": [
+                {
+                    "key": "fake",
+                    "title": "Fake table",
+                    "paper": "component_ablation",
+                    "splits": ["test_unseen"],
+                    "difficulties": ["full", "hard"],
+                    "metrics": ["SR", "NE"],
+                }
+            ],
+        }
+        if figure:
+            multirun["dynfly_table"]["figure"] = {
+                "x": key,
+                "split": "test_unseen",
+                "difficulty": "full",
+                "metrics": ["SR"],
+            }
+    OmegaConf.save(OmegaConf.create(multirun), sweep / "multirun.yaml")
+    for num, ((experiment, seed), outcome) in enumerate(JOBS.items()):
+        job = sweep / str(num)
+        (job / ".hydra").mkdir(parents=True)
+        overrides = [f"{key}={rename[experiment]}", f"seed={seed}", "debug=fast"]
+        OmegaConf.save(OmegaConf.create(overrides), job / ".hydra" / "overrides.yaml")
+        if outcome == "failed":
+            continue
+        if outcome == "status":
+            (job / "metrics.json").write_text(json.dumps({"status": "failed", "seed": seed}))
+            continue
+        sr, ne = outcome
+        cell = {"SR": sr, "NE": ne, "n": 4}
+        closed = {
+            "test_unseen": {"full": cell, "easy": cell, "hard": {"SR": float("nan"), "NE": None, "n": 0}}
+        }
+        result = {
+            "closed_loop": closed,
+            "open_loop": {"ADE": 1.0, "FDE": 2.0},
+            "options": {},
+            "seed": seed,
+            "status": "ok",
+        }
+        (job / "metrics.json").write_text(json.dumps(result))
+    return sweep
+
+
+def cell(result, table: str, method: str, column: tuple[str, str, str]):
+    t = next(t for t in result.tables if t.key == table)
+    row = next(r for b in t.blocks for r in b.rows if r.label == method)
+    return row.cells[column]
+
+
+def test_means_stds_and_n(tmp_path: Path) -> None:
+    result = aggregate(write_sweep(tmp_path), figure=False)
+    a = cell(result, "fake", "Variant A", ("test_unseen", "full", "SR"))
+    assert (a.mean, a.n) == (15.0, 2)
+    assert a.std == pytest.approx(math.sqrt(50.0))  # sample std of (10, 20)
+    b = cell(result, "fake", "Variant B", ("test_unseen", "full", "NE"))
+    assert (b.mean, b.n) == (30.0, 1) and math.isnan(b.std)
+    assert (
+        b.best and not cell(result, "fake", "Variant A", ("test_unseen", "full", "NE")).best
+    )  # lower NE wins
+    assert cell(result, "fake", "Variant B", ("test_unseen", "full", "SR")).best  # higher SR wins
+    empty = cell(
+        result, "fake", "Variant A", ("test_unseen", "hard", "SR")
+    )  # NaN / null values are not counted
+    assert empty.n == 0 and math.isnan(empty.mean)
+    assert (
+        cell(result, "fake", "Variant C", ("test_unseen", "full", "SR")).n == 0
+    )  # a named row with no job stays
+    published = cell(result, "fake", "MLP Head", ("test_unseen", "full", "SR"))
+    assert published.mean == 23.69 and published.n is None
+    assert [b.title for b in next(iter(result.tables)).blocks] == ["measured, embedded", "published, OpenUAV"]
+
+
+def test_missing_and_failed_jobs_are_listed(tmp_path: Path) -> None:
+    result = aggregate(write_sweep(tmp_path), figure=False)
+    status = result.status
+    assert len(status.expected) == 6 and len(status.done) == 3
+    assert status.missing == [("+experiment=b", "seed=2", "debug=fast")]
+    assert [j.overrides for j in status.failed] == [
+        ("+experiment=a", "seed=2", "debug=fast"),
+        ("+experiment=b", "seed=1", "debug=fast"),
+    ]
+    assert [j.status for j in status.failed] == ["no metrics.json", "status 'failed'"]
+    summary = json.loads((result.sweep_dir / "tables" / "summary.json").read_text())
+    assert summary["expected"] == 6 and summary["finished"] == 3
+    assert summary["missing"] == [["+experiment=b", "seed=2", "debug=fast"]]
+    assert len(summary["failed"]) == 2
+
+
+def expand(command: list[str]) -> set[frozenset[str]]:
+    """The jobs a rerun command launches, expanded like Hydra's BasicSweeper (task overrides only)."""
+    task = [o for o in command[command.index("--multirun") + 1 :] if not o.startswith(("hydra", "+hydra"))]
+    batches = BasicSweeper.split_arguments(OverridesParser.create().parse_overrides(task), None)
+    return {frozenset(job) for batch in batches for job in batch}
+
+
+def test_rerun_names_exactly_the_incomplete_jobs(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    sweep = write_sweep(tmp_path)
+    assert main([str(sweep), "--rerun-missing", "--no-figure"]) == 0
+    commands = [shlex.split(line) for line in capsys.readouterr().out.strip().splitlines()]
+    launched = set().union(*(expand(c) for c in commands))
+    assert launched == {
+        frozenset({"+experiment=b", "seed=2", "debug=fast"}),
+        frozenset({"+experiment=a", "seed=2", "debug=fast"}),
+        frozenset({"+experiment=b", "seed=1", "debug=fast"}),
+    }
+    for command in commands:
+        assert command[:7] == [
+            "python",
+            "-m",
+            "dynfly.train",
+            "-cd",
+            str(tmp_path / "sweeps"),
+            "-cn",
+            "components",
+        ]
+        assert "hydra/launcher=joblib" in command
+        assert not any(o.startswith("hydra.sweeper.params") for o in command)  # the listed jobs are exact
+        assert f"hydra.callbacks.aggregate.sweep_dir={sweep}" in command
+        assert any(o.startswith(f"hydra.sweep.dir={sweep}/rerun-") for o in command)
+
+
+def test_rerun_into_the_sweep_completes_it(tmp_path: Path) -> None:
+    sweep = write_sweep(tmp_path)
+    # what the rerun writes: the missing job, finished, in a nested sweep folder
+    job = sweep / "rerun-x" / "0"
+    (job / ".hydra").mkdir(parents=True)
+    OmegaConf.save(
+        OmegaConf.create(["+experiment=b", "seed=2", "debug=fast"]), job / ".hydra" / "overrides.yaml"
+    )
+    closed = {"test_unseen": {"full": {"SR": 50.0, "NE": 10.0}}}
+    (job / "metrics.json").write_text(json.dumps({"closed_loop": closed, "status": "ok", "seed": 2}))
+    result = aggregate(sweep, figure=False)
+    assert result.status.missing == []
+    b = cell(result, "fake", "Variant B", ("test_unseen", "full", "SR"))
+    assert (b.mean, b.n) == (40.0, 2)
+
+
+def test_outputs_mark_the_best(tmp_path: Path) -> None:
+    result = aggregate(write_sweep(tmp_path), figure=False)
+    tables = result.sweep_dir / "tables"
+    markdown = (tables / "fake.md").read_text()
+    assert "| Variant A | 15.00 ± 7.07 (n=2) | 45.00 ± 7.07 (n=2) | - (n=0) | - (n=0) |" in markdown
+    assert (
+        "**30.00** (n=1)" in markdown
+        and "*published, OpenUAV*" in markdown
+        and "*measured, embedded*" in markdown
+    )
+    assert "Full SR↑" in markdown and "Hard NE↓" in markdown
+    latex = (tables / "fake.tex").read_text()
+    assert r"\toprule" in latex and r"\bottomrule" in latex and r"\cmidrule(lr){2-3}" in latex
+    assert r"\textbf{30.00}\,{\tiny(1)}" in latex and r"15.00\,{\scriptsize$\pm$7.07}\,{\tiny(2)}" in latex
+    assert r"SR$\uparrow$" in latex and r"NE$\downarrow$" in latex
+    with open(tables / "fake.csv") as f:
+        rows = list(csv.reader(f))
+    assert rows[0][:3] == ["source", "method", "Test Unseen · Full SR↑"]
+    assert [
+        "measured, embedded",
+        "Variant B",
+        "**30.00** (n=1)",
+        "**30.00** (n=1)",
+        "- (n=0)",
+        "- (n=0)",
+    ] in rows
+    with open(tables / "fake.long.csv") as f:
+        long_rows = list(csv.DictReader(f))
+    best = [r for r in long_rows if r["best"] == "1" and r["source"].startswith("measured")]
+    assert {(r["method"], r["metric"]) for r in best} == {("Variant B", "SR"), ("Variant B", "NE")}
+    a_sr = next(
+        r
+        for r in long_rows
+        if r["method"] == "Variant A" and r["metric"] == "SR" and r["difficulty"] == "full"
+    )
+    assert (
+        float(a_sr["mean"]) == 15.0
+        and float(a_sr["std"]) == pytest.approx(math.sqrt(50.0))
+        and a_sr["n"] == "2"
+    )
+
+
+def test_without_a_table_block_rows_are_named_by_overrides(tmp_path: Path) -> None:
+    result = aggregate(write_sweep(tmp_path, with_table=False), figure=False)
+    labels = [r.label for r in result.tables[0].blocks[0].rows]
+    assert labels == ["+experiment=a, debug=fast", "+experiment=b, debug=fast"]
+    assert len(result.tables[0].blocks) == 1
+
+
+def test_callback_and_figure(tmp_path: Path) -> None:
+    sweep = write_sweep(tmp_path, figure=True, key="head.n_ctrl", values=("2", "4"))
+    AggregateCallback().on_multirun_end(OmegaConf.create({"hydra": {"sweep": {"dir": str(sweep)}}}))
+    tables = sweep / "tables"
+    assert (tables / "fake.md").exists()
+    assert (tables / "fake_sensitivity.png").stat().st_size > 1000
+    assert (tables / "fake_sensitivity.pdf").read_bytes().startswith(b"%PDF")
+
+
+def test_not_a_sweep_dir(tmp_path: Path) -> None:
+    with pytest.raises(FileNotFoundError, match=r"multirun\.yaml"):
+        aggregate(tmp_path)
