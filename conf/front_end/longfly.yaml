@@ -12,6 +12,8 @@ instruction_layers: 0
 instruction_pooling: attention
 fusion_layers: 1
 history: ${data.history}
+odometry_scale: 100.0     # metres: odometry positions are divided by this in the goal encoder
+odometry_bands: 2         # Fourier bands of the odometry position (wavelengths 2, 4, ... x odometry_scale)
 context_tokens: false
 intent_weight: 1.0
 intent_loss: traveluav    # traveluav | smooth_l1

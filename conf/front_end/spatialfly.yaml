@@ -14,6 +14,8 @@ instruction_layers: 0
 gate_init: 0.01
 point_scale: 20.0         # metres per unit of the point encoder's input
 depth_kind: planar        # planar (along the optical axis) | perspective (along the ray)
+odometry_scale: 100.0     # metres: odometry positions are divided by this in the goal encoder
+odometry_bands: 2         # Fourier bands of the odometry position (wavelengths 2, 4, ... x odometry_scale)
 context_tokens: false
 intent_weight: 1.0
 intent_loss: traveluav

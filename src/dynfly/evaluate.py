@@ -71,6 +71,9 @@ def evaluate(cfg: DictConfig) -> dict[str, Any]:
 
 @hydra.main(version_base="1.3", config_path="conf", config_name="eval")
 def main(cfg: DictConfig) -> None:
+    from dynfly.train import route_lightning_logs_through_hydra
+
+    route_lightning_logs_through_hydra()
     evaluate(cfg)
 
 

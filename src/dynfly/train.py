@@ -113,8 +113,16 @@ def _finish_wandb(loggers: list[Any]) -> None:
         wandb.finish()
 
 
+def route_lightning_logs_through_hydra() -> None:
+    """Lightning adds its own console handlers; drop them so each message prints once, in Hydra's format,
+    and still reaches the run's log file."""
+    for name in ("lightning.pytorch", "lightning.fabric"):
+        logging.getLogger(name).handlers.clear()
+
+
 @hydra.main(version_base="1.3", config_path="conf", config_name="train")
 def main(cfg: DictConfig) -> float | None:
+    route_lightning_logs_through_hydra()
     metrics = train(cfg)
     return metrics["open_loop"].get("ADE")
 

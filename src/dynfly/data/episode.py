@@ -7,8 +7,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from dynfly.data import schema
-from dynfly.data.text import tokenize
-from dynfly.geometry import world_to_body
+from dynfly.data.text import numbers, tokenize
+from dynfly.geometry import quat_to_yaw, world_to_body, wrap_angle
 
 EASY_MAX_LENGTH = 250.0  # metres of reference path; longer is "hard" (OpenUAV's rule)
 
@@ -57,6 +57,25 @@ def expert_waypoints(reference: np.ndarray, log_index: int, horizon: int) -> np.
     return reference[idx]
 
 
+def odometry(
+    position: np.ndarray, quat: np.ndarray, start_position: np.ndarray, start_quat: np.ndarray
+) -> np.ndarray:
+    """``float32 [4]``: ``position`` (world ``[3]``) in the body frame of the start pose (world ``[3]`` +
+    quaternion ``[4]``), metres, and the yaw change ``yaw(quat) - yaw(start_quat)`` in radians, wrapped to
+    ``[-pi, pi)`` (positive = turned right). OpenUAV's ``trajectory`` rows hold the same relative pose."""
+    rel = world_to_body(np.asarray(position, np.float64)[None], start_position, start_quat)[0]
+    dyaw = wrap_angle(float(quat_to_yaw(np.asarray(quat))) - float(quat_to_yaw(np.asarray(start_quat))))
+    return np.array([*rel, dyaw], np.float32)
+
+
+def instruction_features(
+    text: str, length: int = 48, vocab: int = 1024
+) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray]]:
+    """What an instruction contributes to every observation: hashed word ids ``int64 [length]`` and its numbers
+    ``(values float32 [K], mask bool [K])``, K = :data:`~dynfly.data.schema.INSTRUCTION_NUMBERS_K`."""
+    return tokenize(text, length, vocab), numbers(text, schema.INSTRUCTION_NUMBERS_K)
+
+
 def make_observation(
     position: np.ndarray,
     quat: np.ndarray,
@@ -66,12 +85,18 @@ def make_observation(
     past_depth_u8: np.ndarray | None,
     instruction_ids: np.ndarray,
     history: int,
+    *,
+    start_position: np.ndarray,
+    start_quat: np.ndarray,
+    instruction_numbers: tuple[np.ndarray, np.ndarray],
 ) -> dict[str, np.ndarray]:
     """The observation keys of :mod:`dynfly.data.schema` for one pose.
 
     position ``[3]`` and quat ``[4]`` world; depth_u8 / semantic ``[V, H, W]`` (None: zero views of size 1);
     past_positions ``[k, 3]`` world, oldest first (k may be 0); past_depth_u8 ``[k, V, H, W]`` or None.
     Only the last ``history`` past entries are kept; missing ones are zero with ``history_mask`` False.
+    start_position ``[3]`` / start_quat ``[4]`` world: the pose of the episode's first image frame (odometry
+    origin); instruction_numbers: ``(values [K], mask [K])`` from :func:`dynfly.data.text.numbers`.
     """
     if depth_u8 is None:
         depth_u8 = np.zeros((len(schema.VIEWS), 1, 1), np.uint8)
@@ -94,15 +119,26 @@ def make_observation(
         schema.HISTORY_MASK: mask,
         schema.HISTORY_DEPTH: hist_depth,
         schema.INSTRUCTION: instruction_ids,
+        schema.INSTRUCTION_NUMBERS: np.asarray(instruction_numbers[0], np.float32),
+        schema.INSTRUCTION_NUMBERS_MASK: np.asarray(instruction_numbers[1], bool),
+        schema.ODOMETRY: odometry(position, quat, start_position, start_quat),
         schema.POSE: np.concatenate([position, quat]).astype(np.float32),
     }
 
 
 def make_sample(
-    episode: Episode, frame: int, horizon: int, history: int, instruction_ids: np.ndarray
+    episode: Episode,
+    frame: int,
+    horizon: int,
+    history: int,
+    instruction_ids: np.ndarray,
+    instruction_numbers: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> dict:
-    """The full sample (observation + expert) of ``episode`` at image frame ``frame``."""
-    i = int(episode.image_index[frame])
+    """The full sample (observation + expert) of ``episode`` at image frame ``frame``; the odometry origin is the
+    pose of image frame 0. ``instruction_numbers`` default to those parsed from ``episode.instruction``."""
+    if instruction_numbers is None:
+        instruction_numbers = numbers(episode.instruction, schema.INSTRUCTION_NUMBERS_K)
+    i, i0 = int(episode.image_index[frame]), int(episode.image_index[0])
     position, quat = episode.reference[i], episode.orientation[i]
     past = episode.image_index[max(0, frame - history) : frame]
     depth = episode.depth
@@ -115,6 +151,9 @@ def make_sample(
         None if depth is None else depth[max(0, frame - history) : frame],
         instruction_ids,
         history,
+        start_position=episode.reference[i0],
+        start_quat=episode.orientation[i0],
+        instruction_numbers=instruction_numbers,
     )
     waypoints = world_to_body(expert_waypoints(episode.reference, i, horizon), position, quat).astype(
         np.float32
@@ -143,7 +182,7 @@ class EpisodeDataset:
     ) -> None:
         self.episodes = episodes
         self.horizon, self.history = horizon, history
-        self._ids = [tokenize(e.instruction, instruction_length, vocab) for e in episodes]
+        self._text = [instruction_features(e.instruction, instruction_length, vocab) for e in episodes]
         if frames is None:
             frames = [(e, f) for e, ep in enumerate(episodes) for f in range(max(ep.n_frames - 1, 1))]
         self.frames = frames
@@ -153,6 +192,7 @@ class EpisodeDataset:
 
     def __getitem__(self, index: int) -> dict:
         e, f = self.frames[index]
-        sample = make_sample(self.episodes[e], f, self.horizon, self.history, self._ids[e])
+        ids, nums = self._text[e]
+        sample = make_sample(self.episodes[e], f, self.horizon, self.history, ids, nums)
         sample[schema.EPISODE] = np.int64(e)
         return sample

@@ -2,7 +2,8 @@
 produce batches with these keys, so front-ends and heads never know where a sample came from.
 
 Shapes are per batch (B samples). Frames: body = current pose, x forward, y right, z down, metres;
-world = NED, metres. Views are ordered as :data:`VIEWS`.
+world = NED, metres; start = the body frame of the episode's first image frame (OpenUAV's ``trajectory`` frame).
+Views are ordered as :data:`VIEWS`.
 """
 
 from __future__ import annotations
@@ -21,6 +22,13 @@ HISTORY = "history"  # float32 [B, K, 3]  past K image-frame positions in the cu
 HISTORY_MASK = "history_mask"  # bool [B, K]  which history entries exist (early frames have fewer)
 HISTORY_DEPTH = "history_depth"  # float32 [B, K, V, H, W]  depth views at those past frames (zeros if absent)
 INSTRUCTION = "instruction"  # int64 [B, L]  hashed word ids of the instruction, 0 = padding
+# float32 [B, K]: the numbers written in the instruction, in order (e.g. the yaw angle to the trajectory end in
+# degrees, positive right), K = INSTRUCTION_NUMBERS_K, 0-padded; INSTRUCTION_NUMBERS_MASK bool [B, K] marks them
+INSTRUCTION_NUMBERS = "instruction_numbers"
+INSTRUCTION_NUMBERS_MASK = "instruction_numbers_mask"
+# float32 [B, 4]: odometry since the episode's first image frame: the current position in the start frame
+# (dx, dy, dz, metres) and the yaw change since then (radians, wrapped to [-pi, pi), positive right)
+ODOMETRY = "odometry"
 POSE = "pose"  # float32 [B, 7]  world position (3) + quaternion [x, y, z, w] (4)
 EPISODE = "episode"  # int64 [B]  index of the episode in its split
 FRAME = "frame"  # int64 [B]  image-frame index within the episode
@@ -28,6 +36,8 @@ FRAME = "frame"  # int64 [B]  image-frame index within the episode
 # --- precomputed front-end features (data=features) ---------------------------------------------------------
 CONTEXT = "context"  # float32 [B, D] or [B, M, D]
 PRED_TARGET = "pred_target"  # float32 [B, 3]  the front-end's own local target
+
+INSTRUCTION_NUMBERS_K = 4  # numbers of the instruction kept per sample
 
 DEPTH_MAX = 100.0  # metres; OpenUAV stores uint8 depth as metres * 2.55
 DEPTH_UINT8_SCALE = 2.55

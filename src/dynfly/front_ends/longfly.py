@@ -1,8 +1,10 @@
 """A LongFly-style history-aware front-end (the paper's front-end family for long-horizon UAV VLN).
 
 LongFly has no public code; this follows its description at a CPU-friendly size: the current multi-view
-observation, the instruction, a slot-based compression of past views and a spatio-temporal encoding of the past
-waypoints are fused into the context, and a head predicts the local target ``g`` (body frame, metres).
+observation, the instruction, a slot-based compression of past views, a spatio-temporal encoding of the past
+waypoints and a goal token (odometry since the start + the instruction's numbers, read as a VLM reads the digits of
+"a yaw angle of 37.0 degrees") are fused into the context, and a head predicts the local target ``g`` (body frame,
+metres) from the fused context, the instruction and the goal token.
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ from dynfly.front_ends.encoders import (
     WaypointHistoryEncoder,
     mlp,
 )
+from dynfly.front_ends.goal import GoalEncoder, goal_inputs
 from dynfly.front_ends.learned import LearnedFrontEnd
 from dynfly.types import Intent
 
@@ -30,9 +33,13 @@ class LongFlyFrontEnd(LearnedFrontEnd):
     - instruction: word embeddings (+ ``instruction_layers`` transformer layers), ``instruction_pooling`` -> [B, D];
     - history memory: HISTORY_DEPTH [B, K, V, H, W] encoded per frame, ``slots`` learned slots cross-attend -> [B, S, D];
     - motion: HISTORY [B, K, 3] with HISTORY_MASK -> one spatio-temporal token [B, D];
-    - fusion: ``fusion_layers`` transformer layers over [instruction, views, slots, motion] (with type embeddings),
-      then ``tokens`` instruction-conditioned queries read out the fused set -> context;
-    - target: an MLP on the pooled context and the instruction -> [B, 3].
+    - goal: ODOMETRY [B, 4] + INSTRUCTION_NUMBERS [B, K] (mask) -> one goal token [B, D]
+      (:class:`~dynfly.front_ends.goal.GoalEncoder`, positions scaled by ``odometry_scale`` metres,
+      ``odometry_bands`` Fourier bands);
+    - fusion: ``fusion_layers`` transformer layers over [instruction, views, slots, motion, goal] (with type
+      embeddings), then ``tokens`` queries conditioned on the instruction and the goal read out the fused set
+      -> context;
+    - target: an MLP on the pooled context, the instruction and the goal token -> [B, 3].
     """
 
     def __init__(
@@ -49,6 +56,8 @@ class LongFlyFrontEnd(LearnedFrontEnd):
         instruction_pooling: str = "attention",
         fusion_layers: int = 1,
         history: int = 4,
+        odometry_scale: float = 100.0,
+        odometry_bands: int = 2,
         context_tokens: bool = False,
         intent_weight: float = 1.0,
         intent_loss: str = "traveluav",
@@ -68,14 +77,15 @@ class LongFlyFrontEnd(LearnedFrontEnd):
         )
         self.memory = SlotMemory(d, slots=slots, history=history, channels=max(channels // 2, 4), heads=heads)
         self.motion = WaypointHistoryEncoder(d, history=history, heads=heads)
-        self.types = nn.Parameter(torch.zeros(4, d))  # instruction, view, memory slot, motion
+        self.goal = GoalEncoder(d, hidden=hidden_dim, scale=odometry_scale, bands=odometry_bands)
+        self.types = nn.Parameter(torch.zeros(5, d))  # instruction, view, memory slot, motion, goal
         nn.init.normal_(self.types, std=0.02)
         layer = nn.TransformerEncoderLayer(
             d, heads, dim_feedforward=2 * d, dropout=0.0, batch_first=True, norm_first=True
         )
         self.fusion = nn.TransformerEncoder(layer, fusion_layers, enable_nested_tensor=False)
         self.readout = AttentionReadout(d, tokens=tokens, heads=heads)
-        self.target_head = mlp(2 * d, hidden_dim, 3)
+        self.target_head = mlp(3 * d, hidden_dim, 3)
         self.finish_init()
 
     def forward(self, batch: dict[str, Tensor]) -> Intent:
@@ -84,16 +94,18 @@ class LongFlyFrontEnd(LearnedFrontEnd):
         mask = batch[schema.HISTORY_MASK].bool()
         slots = self.memory(batch[schema.HISTORY_DEPTH], mask)  # [B, S, D]
         motion = self.motion(batch[schema.HISTORY], mask)  # [B, D]
+        goal = self.goal(*goal_inputs(batch))  # [B, D]
         fused = torch.cat(
             [
                 (instr + self.types[0])[:, None],
                 views + self.types[1],
                 slots + self.types[2],
                 (motion + self.types[3])[:, None],
+                (goal + self.types[4])[:, None],
             ],
             dim=1,
         )
         fused = self.fusion(fused)
-        tokens = self.readout(fused, bias=instr)  # [B, tokens, D]
-        target = self.target_head(torch.cat([tokens.mean(dim=1), instr], dim=-1))
+        tokens = self.readout(fused, bias=instr + goal)  # [B, tokens, D]
+        target = self.target_head(torch.cat([tokens.mean(dim=1), instr, goal], dim=-1))
         return self.emit(tokens, target)

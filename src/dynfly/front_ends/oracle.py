@@ -3,7 +3,7 @@
 Lets the heads be trained and compared before any learned front-end exists: the target ``g`` is
 ``batch[TARGET]`` (the expert's local target, body frame, metres) plus Gaussian noise of ``target_noise`` metres
 std (at training and evaluation alike); the context encodes the five depth + semantic views, the instruction
-(bag of words) and the pose history.
+(bag of words), the pose history and the goal (odometry + the instruction's numbers, :mod:`dynfly.front_ends.goal`).
 """
 
 from __future__ import annotations
@@ -13,15 +13,17 @@ from torch import Tensor
 
 from dynfly.data import schema
 from dynfly.front_ends.encoders import InstructionEncoder, PoseHistoryEncoder, ViewEncoder, mlp
+from dynfly.front_ends.goal import GoalEncoder, goal_inputs
 from dynfly.front_ends.learned import LearnedFrontEnd
 from dynfly.types import Intent
 
 
 class OracleFrontEnd(LearnedFrontEnd):
-    """Observation batch -> ``Intent(context [B, D] or [B, V+2, D], target [B, 3])`` with target = expert + noise.
+    """Observation batch -> ``Intent(context [B, D] or [B, V+3, D], target [B, 3])`` with target = expert + noise.
 
     Context tokens: one per view (conv over depth + semantic embedding), the instruction's bag-of-words
-    embedding and a pose-history MLP, mixed by a shared MLP. There is nothing to predict, so no intent loss.
+    embedding, a pose-history MLP and a goal token (odometry ``[B, 4]`` + instruction numbers ``[B, K]``), mixed
+    by a shared MLP. There is nothing to predict, so no intent loss.
     """
 
     def __init__(
@@ -33,6 +35,8 @@ class OracleFrontEnd(LearnedFrontEnd):
         vocab: int = 1024,
         history: int = 4,
         target_noise: float = 0.0,
+        odometry_scale: float = 100.0,
+        odometry_bands: int = 2,
         context_tokens: bool = False,
         detach_target: bool = True,
         freeze: bool = False,
@@ -53,6 +57,7 @@ class OracleFrontEnd(LearnedFrontEnd):
         self.views = ViewEncoder(d, channels=channels, semantic_dim=semantic_dim)
         self.instruction = InstructionEncoder(d, vocab=vocab, layers=0)
         self.pose = PoseHistoryEncoder(d, history=history, hidden=hidden_dim)
+        self.goal = GoalEncoder(d, hidden=hidden_dim, scale=odometry_scale, bands=odometry_bands)
         self.mix = mlp(d, hidden_dim, d)
         self.finish_init()
 
@@ -60,7 +65,8 @@ class OracleFrontEnd(LearnedFrontEnd):
         views = self.views(batch[schema.DEPTH], batch.get(schema.SEMANTIC))  # [B, V, D]
         words = self.instruction(batch[schema.INSTRUCTION])[2]  # [B, D]
         pose = self.pose(batch[schema.HISTORY], batch[schema.HISTORY_MASK])  # [B, D]
-        tokens = torch.cat([views, words[:, None], pose[:, None]], dim=1)
+        goal = self.goal(*goal_inputs(batch))  # [B, D]
+        tokens = torch.cat([views, words[:, None], pose[:, None], goal[:, None]], dim=1)
         tokens = tokens + self.mix(tokens)
         target = batch[schema.TARGET].float()
         if self.target_noise > 0:

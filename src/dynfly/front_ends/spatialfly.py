@@ -3,7 +3,8 @@
 SpatialFly has no public code; this follows its description at a CPU-friendly size: the depth views are lifted
 into body-frame 3-D points (:mod:`dynfly.front_ends.lifting`), patches of points become geometry tokens, the
 semantic tokens are aligned to them by cross-attention with a gated residual (gate initialised near 0, so the
-untrained model starts from the semantic tokens alone), and instruction-conditioned queries read out the context.
+untrained model starts from the semantic tokens alone), and queries conditioned on the instruction and on a goal
+token (odometry since the start + the instruction's numbers, :mod:`dynfly.front_ends.goal`) read out the context.
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ from dynfly.front_ends.encoders import (
     mlp,
     normalise_depth,
 )
+from dynfly.front_ends.goal import GoalEncoder, goal_inputs
 from dynfly.front_ends.learned import LearnedFrontEnd
 from dynfly.front_ends.lifting import lift_depth, view_rotations
 from dynfly.types import Intent
@@ -94,9 +96,10 @@ class SpatialFlyFrontEnd(LearnedFrontEnd):
 
     depth [B, V, H, W] metres -> points [B, V, H, W, 3] body frame -> geometry tokens [B, V*G*G, E];
     semantic ids -> semantic tokens [B, V*G*G, E]; gated cross-attention alignment (at width E = ``hidden_dim``);
-    ``tokens`` queries biased by the instruction (attention-pooled words) read out [aligned tokens, instruction]
-    and are projected to D = ``context_dim`` -> context; an MLP on the pooled context and the instruction predicts
-    the target [B, 3] (body frame, metres).
+    ODOMETRY [B, 4] + INSTRUCTION_NUMBERS [B, K] -> goal token [B, E] (positions scaled by ``odometry_scale``
+    metres, ``odometry_bands`` Fourier bands); ``tokens`` queries biased by the instruction (attention-pooled words)
+    and the goal read out [aligned tokens, instruction, goal] and are projected to D = ``context_dim`` -> context;
+    an MLP on the pooled context, the instruction and the goal predicts the target [B, 3] (body frame, metres).
     ``depth_kind``: ``planar`` (distance along the optical axis) or ``perspective`` (along the ray).
     """
 
@@ -115,6 +118,8 @@ class SpatialFlyFrontEnd(LearnedFrontEnd):
         gate_init: float = 0.01,
         point_scale: float = 20.0,
         depth_kind: str = "planar",
+        odometry_scale: float = 100.0,
+        odometry_bands: int = 2,
         context_tokens: bool = False,
         intent_weight: float = 1.0,
         intent_loss: str = "traveluav",
@@ -139,9 +144,10 @@ class SpatialFlyFrontEnd(LearnedFrontEnd):
         self.instruction = InstructionEncoder(
             e, vocab=vocab, layers=instruction_layers, heads=heads, pooling="attention"
         )
+        self.goal = GoalEncoder(e, hidden=max(e, 64), scale=odometry_scale, bands=odometry_bands)
         self.readout = AttentionReadout(e, tokens=tokens, heads=heads)
         self.out = nn.Sequential(nn.Linear(e, d), nn.LayerNorm(d))
-        self.target_head = mlp(2 * e, e, 3)
+        self.target_head = mlp(3 * e, e, 3)
         self.finish_init()
 
     def forward(self, batch: dict[str, Tensor]) -> Intent:
@@ -154,6 +160,8 @@ class SpatialFlyFrontEnd(LearnedFrontEnd):
         geometry = self.geometry(points, depth)
         fused = self.align(self.semantic(semantic, depth), geometry)
         instr = self.instruction(batch[schema.INSTRUCTION])[2]
-        tokens = self.readout(torch.cat([fused, instr[:, None]], dim=1), bias=instr)  # [B, tokens, E]
-        target = self.target_head(torch.cat([tokens.mean(dim=1), instr], dim=-1))
+        goal = self.goal(*goal_inputs(batch))  # [B, E]
+        kv = torch.cat([fused, instr[:, None], goal[:, None]], dim=1)
+        tokens = self.readout(kv, bias=instr + goal)  # [B, tokens, E]
+        target = self.target_head(torch.cat([tokens.mean(dim=1), instr, goal], dim=-1))
         return self.emit(self.out(tokens), target)

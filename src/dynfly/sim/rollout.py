@@ -14,8 +14,7 @@ import numpy as np
 import torch
 
 from dynfly.data import schema
-from dynfly.data.episode import Episode, expert_waypoints, make_observation
-from dynfly.data.text import tokenize
+from dynfly.data.episode import Episode, expert_waypoints, instruction_features, make_observation
 from dynfly.geometry import body_to_world, quat_to_yaw, world_to_body, yaw_to_quat
 from dynfly.sim.city import City
 from dynfly.sim.detector import target_visible
@@ -129,7 +128,8 @@ class ClosedLoopWorld:
         yaw = np.array([float(quat_to_yaw(e.orientation[0])) for e in episodes])
         targets = np.stack([e.target_position for e in episodes]).astype(np.float64)
         target_box = np.array([int(e.extras["target_box"]) for e in episodes])
-        ids = [tokenize(e.instruction, self.instruction_length, self.vocab) for e in episodes]
+        start_pos, start_quat = pos.copy(), yaw_to_quat(yaw)  # odometry origin: the take-off pose
+        text = [instruction_features(e.instruction, self.instruction_length, self.vocab) for e in episodes]
         progress_idx = np.zeros(n, np.int64)
         flown: list[list[np.ndarray]] = [[p[None].copy()] for p in pos]
         commanded: list[list[np.ndarray]] = [[] for _ in range(n)]
@@ -169,8 +169,11 @@ class ClosedLoopWorld:
                     semantic[i],
                     past,
                     np.stack(past_depth[r]) if past_depth[r] else None,
-                    ids[r],
+                    text[r][0],
                     history,
+                    start_position=start_pos[r],
+                    start_quat=start_quat[r],
+                    instruction_numbers=text[r][1],
                 )
                 rest = e.reference[progress_idx[r] :]
                 progress_idx[r] += int(np.argmin(np.linalg.norm(rest - pos[r], axis=1)))
