@@ -93,7 +93,7 @@ def _wide_console():
 
     from rich.console import Console
 
-    return Console(width=max(170, shutil.get_terminal_size().columns))
+    return Console(width=max(220, shutil.get_terminal_size().columns))
 
 
 def _log_images(loggers: Sequence, pngs: Sequence[Path]) -> None:

@@ -108,7 +108,8 @@ def export(
         "noise": "standard normal" if ns is not None else None,
     }
     fastpath = torch.backends.mha.get_fastpath_enabled()
-    # the fused inference kernel of nn.TransformerEncoderLayer has no ONNX / portable TorchScript form
+    # heads built on nn.TransformerEncoderLayer (e.g. a plugin) would trace its fused inference kernel, which has
+    # no ONNX / portable TorchScript form
     torch.backends.mha.set_fastpath_enabled(False)
     try:
         _write(program, inputs, names, out, format, opset, meta)

@@ -55,10 +55,10 @@ def test_class_defaults_are_the_papers() -> None:
         10,
         "euler",
     )
-    layer = net.encoder.layers[0]
-    assert layer.self_attn.num_heads == 8 and layer.linear1.out_features == 4 * 512 and layer.norm_first
+    block = net.blocks[0]
+    assert block.heads == 8 and block.qkv.out_features == 3 * 512 and block.fc1.out_features == 4 * 512
     assert head.dyn_loss == DynamicAwareLoss(
         fm=1.0, pos=1.0, vel=0.2, acc=0.05, head=0.05, tar=0.1, alpha=0.1
     )
-    encoder_params = sum(p.numel() for p in net.encoder.parameters())
+    encoder_params = sum(p.numel() for p in net.blocks.parameters())
     assert 18.5e6 < encoder_params < 19.5e6  # ~19 M for 6 blocks at d = 512 (12 d^2 + biases per block)

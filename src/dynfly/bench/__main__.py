@@ -49,6 +49,12 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     parser.add_argument(
         "--repeats", type=int, default=None, help="timed repeats per figure (default 5, smoke 2)"
     )
+    parser.add_argument(
+        "--threads",
+        type=int,
+        default=None,
+        help="torch intra-op threads (default: torch's choice); 1 is steadier on a machine shared with other work",
+    )
     return parser.parse_args(argv)
 
 
@@ -97,6 +103,12 @@ def run_sections(names: Sequence[str], settings: BenchSettings, log=print) -> li
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = parse_args(argv)
+    if args.threads is not None:
+        if args.threads < 1:
+            raise SystemExit(f"--threads must be >= 1, got {args.threads}")
+        import torch
+
+        torch.set_num_threads(args.threads)
     settings = settings_from_args(args)
     names = selected_sections(args.only, args.quality)
     rows = run_sections(names, settings, log=lambda msg: print(msg, file=sys.stderr))

@@ -155,6 +155,11 @@ class _GemmRecorder(TorchDispatchMode):
                 query.shape[0] * heads, query.shape[1], args[1].shape[1], dim // heads, query.dtype
             )
             self._linear(rows, args[7], args[8])
+        elif packet in _ONEDNN_LINEAR_OPS:
+            # pre-packed oneDNN linear layers (bias and epilogue fused): (X, W, B, ...) or (X, other, W, B, ...)
+            unary = func in _ONEDNN_UNARY
+            x, weight, bias = (args[0], args[1], args[2]) if unary else (args[0], args[2], args[3])
+            self._linear(x.numel() // x.shape[-1], weight, bias)
         elif packet in _SDPA_OPS:
             q, k = args[0], args[1]
             self._attention(q.shape[0] * q.shape[1], q.shape[2], k.shape[2], q.shape[3], q.dtype)
@@ -172,6 +177,12 @@ _SDPA_OPS = tuple(
     )
     if hasattr(aten, name)
 )
+
+
+_ONEDNN_LINEAR_OPS = (
+    (torch.ops.mkldnn._linear_pointwise,) if hasattr(torch.ops.mkldnn, "_linear_pointwise") else ()
+)
+_ONEDNN_UNARY = tuple(op.default for op in _ONEDNN_LINEAR_OPS)
 
 
 def record_gemms(fn: Callable[[], object], params: Iterable[torch.Tensor] = ()) -> list[Gemm]:
@@ -202,21 +213,29 @@ class GemmFloor:
 def gemm_time(
     batch: int, m: int, k: int, n: int, dtype: torch.dtype = torch.float32, device="cpu", repeats: int = 3
 ) -> float:
-    """Fastest seconds of one product of this shape: ``F.linear`` (bias included) for ``batch == 1``, else ``bmm``."""
+    """Fastest seconds of one product of this shape: for ``batch == 1`` the faster of ``F.linear`` (bias included)
+    and, on a CPU with oneDNN, its pre-packed linear kernel (the one the Spline-DiT sampler runs); else ``bmm``."""
     gen = torch.Generator(device="cpu").manual_seed(0)
 
     def rand(*shape: int) -> torch.Tensor:
         return torch.randn(*shape, generator=gen).to(device=device, dtype=dtype)
 
     sync = torch.cuda.synchronize if torch.device(device).type == "cuda" else None
+
+    def fastest(fn: Callable[[], object]) -> float:
+        return measure(fn, repeats=repeats, warmup=2, min_sample_s=0.01, sync=sync).best
+
     with torch.no_grad():
         if batch == 1:
             x, w, b = rand(m, k), rand(n, k), rand(n)
-            return measure(
-                lambda: F.linear(x, w, b), repeats=repeats, warmup=2, min_sample_s=0.01, sync=sync
-            ).best
+            best = fastest(lambda: F.linear(x, w, b))
+            if _ONEDNN_LINEAR_OPS and torch.device(device).type == "cpu":
+                packed = torch.ops.mkldnn._reorder_linear_weight(w, m)
+                linear = torch.ops.mkldnn._linear_pointwise
+                best = min(best, fastest(lambda: linear(x, packed, b, "none", [], "none")))
+            return best
         a, c = rand(batch, m, k), rand(batch, k, n)
-        return measure(lambda: torch.bmm(a, c), repeats=repeats, warmup=2, min_sample_s=0.01, sync=sync).best
+        return fastest(lambda: torch.bmm(a, c))
 
 
 def gemm_floor(gemms: Iterable[Gemm], device="cpu", repeats: int = 3) -> GemmFloor:

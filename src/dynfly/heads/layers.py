@@ -82,3 +82,115 @@ class AdaLNZeroBlock(nn.Module):
         x = x + gate_a.unsqueeze(1) * F.dropout(attn, self.dropout, self.training)
         mlp_out = self.mlp(modulate(self.norm2(x), shift_m, scale_m))
         return x + gate_m.unsqueeze(1) * F.dropout(mlp_out, self.dropout, self.training)
+
+
+def onednn_linear_available() -> bool:
+    """True where PyTorch ships oneDNN's packed linear kernels (CPU builds with MKL-DNN)."""
+    return torch.backends.mkldnn.is_available() and hasattr(torch.ops.mkldnn, "_linear_pointwise")
+
+
+class PackedLinear:
+    """An inference-only snapshot of an ``nn.Linear`` for the CPU: the weight ``[out, in]`` reordered once into
+    oneDNN's blocked layout (no per-call transpose or reorder), with GELU or a residual add fused into the product.
+
+    ``rows_hint`` is the row count the layout is tuned for (the batch-1 token count). The snapshot does not follow
+    later updates of the layer: its owner rebuilds it when the weights change.
+    """
+
+    def __init__(self, linear: nn.Linear, rows_hint: int) -> None:
+        weight = linear.weight.detach()
+        if weight.device.type != "cpu":
+            raise ValueError(f"PackedLinear: oneDNN packing is for CPU weights, got {weight.device}")
+        self.in_features, self.out_features = linear.in_features, linear.out_features
+        self.weight = torch.ops.mkldnn._reorder_linear_weight(weight, max(1, rows_hint))
+        self.bias = None if linear.bias is None else linear.bias.detach()
+
+    def __call__(self, x: Tensor, activation: str = "none") -> Tensor:
+        """``activation(x W^T + b)`` for rows ``x`` ``[R, in]``; ``activation`` "none" or "gelu" (erf)."""
+        return torch.ops.mkldnn._linear_pointwise(x, self.weight, self.bias, activation, [], "none")
+
+    def add(self, x: Tensor, residual: Tensor) -> Tensor:
+        """``residual + x W^T + b`` for rows ``x`` ``[R, in]`` and ``residual`` ``[R, out]``."""
+        return torch.ops.mkldnn._linear_pointwise.binary(x, residual, self.weight, self.bias, "add")
+
+
+#: legacy ``nn.TransformerEncoderLayer`` parameter names -> :class:`PreNormEncoderBlock`'s.
+_ENCODER_LAYER_NAMES: dict[str, str] = {
+    "self_attn.in_proj_weight": "qkv.weight",
+    "self_attn.in_proj_bias": "qkv.bias",
+    "self_attn.out_proj.weight": "proj.weight",
+    "self_attn.out_proj.bias": "proj.bias",
+    "linear1.weight": "fc1.weight",
+    "linear1.bias": "fc1.bias",
+    "linear2.weight": "fc2.weight",
+    "linear2.bias": "fc2.bias",
+}
+
+
+class PreNormEncoderBlock(nn.Module):
+    """A pre-norm transformer encoder block over folded token rows (the math of
+    ``nn.TransformerEncoderLayer(norm_first=True, activation="gelu")``):
+
+    ``x = x + Drop(Proj(Attn(LN1(x))))``, ``x = x + Drop(FC2(Drop(GELU(FC1(LN2(x))))))``, with one fused
+    ``qkv`` projection and ``F.scaled_dot_product_attention`` (attention dropout as in ``nn.MultiheadAttention``).
+
+    Rows ``[B * N, d]`` keep every linear layer one GEMM over the whole batch. In eval mode, after
+    :meth:`pack`, the CPU path runs the linear layers on pre-packed oneDNN weights with GELU and the residual adds
+    fused in. State dicts of ``nn.TransformerEncoderLayer`` (``self_attn.in_proj_weight``, ``linear1`` ...) load.
+    """
+
+    def __init__(
+        self, dim: int, heads: int, mlp_ratio: float = 4.0, dropout: float = 0.0, eps: float = 1e-5
+    ) -> None:
+        super().__init__()
+        if dim % heads:
+            raise ValueError(f"head.hidden_dim={dim} must be divisible by head.heads={heads}")
+        self.heads, self.dropout = heads, dropout
+        hidden = int(dim * mlp_ratio)
+        self.norm1 = nn.LayerNorm(dim, eps=eps)
+        self.qkv = nn.Linear(dim, 3 * dim)
+        self.proj = nn.Linear(dim, dim)
+        self.norm2 = nn.LayerNorm(dim, eps=eps)
+        self.fc1 = nn.Linear(dim, hidden)
+        self.fc2 = nn.Linear(hidden, dim)
+        # the initialisation of nn.MultiheadAttention's projections
+        nn.init.xavier_uniform_(self.qkv.weight)
+        nn.init.zeros_(self.qkv.bias)
+        nn.init.zeros_(self.proj.bias)
+        self._packed: dict[str, PackedLinear] | None = None
+
+    def pack(self, rows_hint: int) -> None:
+        """Snapshot the linear layers as :class:`PackedLinear` (CPU, inference only; see the class docstring)."""
+        self._packed = {
+            name: PackedLinear(getattr(self, name), rows_hint) for name in ("qkv", "proj", "fc1", "fc2")
+        }
+
+    def forward(self, x: Tensor, tokens: int) -> Tensor:
+        """Rows ``x`` ``[B * N, d]`` (``N = tokens`` per sample, sample-major) -> ``[B * N, d]``."""
+        rows, dim = x.shape
+        packed = None if self.training else self._packed
+        qkv = packed["qkv"](self.norm1(x)) if packed else self.qkv(self.norm1(x))
+        q, k, v = qkv.view(rows // tokens, tokens, 3, self.heads, dim // self.heads).permute(2, 0, 3, 1, 4)
+        p_attn = self.dropout if self.training else 0.0
+        attn = F.scaled_dot_product_attention(q, k, v, dropout_p=p_attn).transpose(1, 2).reshape(rows, dim)
+        if packed:
+            x = packed["proj"].add(attn, x)
+            return packed["fc2"].add(packed["fc1"](self.norm2(x), "gelu"), x)
+        x = x + F.dropout(self.proj(attn), self.dropout, self.training)
+        hidden = F.dropout(F.gelu(self.fc1(self.norm2(x))), self.dropout, self.training)
+        return x + F.dropout(self.fc2(hidden), self.dropout, self.training)
+
+    def _load_from_state_dict(self, state_dict, prefix, *args, **kwargs) -> None:
+        for old, new in _ENCODER_LAYER_NAMES.items():
+            if prefix + old in state_dict and prefix + new not in state_dict:
+                state_dict[prefix + new] = state_dict.pop(prefix + old)
+        super()._load_from_state_dict(state_dict, prefix, *args, **kwargs)
+
+    def _apply(self, fn, recurse: bool = True) -> nn.Module:
+        self._packed = None  # a snapshot of the old device / dtype
+        return super()._apply(fn, recurse)
+
+    def __getstate__(self) -> dict:
+        state = self.__dict__.copy()
+        state["_packed"] = None
+        return state

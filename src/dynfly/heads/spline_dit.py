@@ -10,7 +10,8 @@ Inference: ``steps`` of ``solver`` from ``C^(0) ~ N(0, I)`` (or the passed ``noi
 per call, the time embeddings of the fixed grid cached per (steps, solver, device, dtype) and the per-step
 conditioning batched over the grid; nothing reads a tensor on the host inside the loop. Options:
 ``inference_dtype="bfloat16"`` runs a bf16 copy of the weights (refreshed when the weights change; the state is
-integrated in float32), ``cuda_graph=True`` replays the whole sampler as one CUDA graph on CUDA inputs.
+integrated in float32); on the CPU the inference copy's encoder weights are pre-packed for oneDNN (GELU and
+residual adds fused into the products); ``cuda_graph=True`` replays the whole sampler as one CUDA graph on CUDA inputs.
 :meth:`generate_eager` is the plain reference path the fast one is tested against.
 """
 
@@ -25,6 +26,7 @@ from torch import Tensor, nn
 
 from dynfly.heads.base import TrajectoryHead, check_expert, head_inputs
 from dynfly.heads.graphed_sampler import GraphedSampler
+from dynfly.heads.layers import onednn_linear_available
 from dynfly.heads.spline_dit_net import SplineDiT
 from dynfly.motion import bspline, flow
 from dynfly.motion.losses import DynamicAwareLoss
@@ -153,17 +155,32 @@ class SplineDiTHead(TrajectoryHead):
         return net.denoise(x, net.condition(cond_static, net.time_embedding(tau)))
 
     def inference_net(self) -> SplineDiT:
-        """``self.net`` (float32) or its cached eval-mode copy in ``inference_dtype``, rebuilt when weights change."""
+        """The network the fast sampler runs: an eval-mode copy in ``inference_dtype`` (rebuilt when the weights
+        change), with pre-packed oneDNN linear layers on the CPU; ``self.net`` itself where neither applies
+        (float32 on CUDA, or while tracing / compiling, which need plain ATen ops)."""
         dtype = INFERENCE_DTYPES[self.inference_dtype]
-        if dtype == self.net.dtype:
+        pack = self._packs_for_cpu()
+        if dtype == self.net.dtype and not pack:
             return self.net
-        key = _weights_key(self.net)
+        key = (dtype, pack, _weights_key(self.net))
         if self._cast_net is None or self._cast_net[0] != key:
             # built outside inference mode so the copy holds ordinary tensors whichever mode generate() runs in
             with torch.inference_mode(False), torch.no_grad():
                 cast = copy.deepcopy(self.net).to(dtype).eval().requires_grad_(False)
+                if pack:
+                    cast.pack()
             self._cast_net = (key, cast)
         return self._cast_net[1]
+
+    def _packs_for_cpu(self) -> bool:
+        """Whether the inference copy pre-packs its weights: CPU weights, oneDNN present, plain eager execution."""
+        return (
+            self.net.out.weight.device.type == "cpu"
+            and onednn_linear_available()
+            and not torch.jit.is_tracing()
+            and not torch.compiler.is_compiling()
+            and not torch.onnx.is_in_onnx_export()
+        )
 
     # ---- internals -----------------------------------------------------------------------------------------
     def _integrate(

@@ -4,14 +4,17 @@ Condition (paper, Eq. condition / fuse): ``h_tau = Fuse(Proj_vis(f) + MLP_tar(g)
 pooled context ``f`` ``[B, D]``, the local target ``g`` ``[B, 3]`` and the flow time ``tau`` ``[B]``.
 Tokens: ``z_j = W_in x_j + p_j`` for the ``N`` control points ``x_j`` ``[3]`` with learnable embeddings ``p_j``.
 
-``conditioning="add"`` (the paper's): ``LayerNorm(h_tau)`` is added to every token, a pre-norm
-``nn.TransformerEncoder`` follows, then ``LayerNorm`` + ``Linear`` -> velocity ``[B, N, 3]``.
+``conditioning="add"`` (the paper's): ``LayerNorm(h_tau)`` is added to every token, ``depth`` pre-norm encoder
+blocks follow (:class:`PreNormEncoderBlock`, over the folded rows ``[B * N, d]``), then ``LayerNorm`` + ``Linear``
+-> velocity ``[B, N, 3]``. State dicts of the earlier ``nn.TransformerEncoder`` layout (``encoder.layers.i.*``)
+load into it.
 ``conditioning="adaln"``: DiT adaLN-Zero blocks (shift / scale / gate per block from ``h_tau``) and a modulated
 final layer. In both the output layer is zero-initialised: an untrained network predicts zero velocity.
 
 The computation is split so callers can hoist what does not change during sampling:
 ``static_condition`` (context and target, once per trajectory), ``time_embedding`` (once per time grid),
 ``condition`` (the per-time conditioning, batched over the grid), ``denoise`` (the token transformer).
+:meth:`SplineDiT.pack` prepares an eval-mode CPU copy for inference (pre-packed oneDNN weights).
 """
 
 from __future__ import annotations
@@ -20,7 +23,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
-from dynfly.heads.layers import AdaLNZeroBlock, modulate, timestep_embedding
+from dynfly.heads.layers import AdaLNZeroBlock, PreNormEncoderBlock, modulate, timestep_embedding
 
 #: conditioning modes of :class:`SplineDiT`.
 CONDITIONINGS: tuple[str, ...] = ("add", "adaln")
@@ -63,16 +66,9 @@ class SplineDiT(nn.Module):
         self.pos = nn.Parameter(torch.randn(n_ctrl, d) * 0.02)
         if conditioning == "add":
             self.cond_norm = nn.LayerNorm(d)
-            layer = nn.TransformerEncoderLayer(
-                d,
-                heads,
-                dim_feedforward=int(d * mlp_ratio),
-                dropout=dropout,
-                activation="gelu",
-                batch_first=True,
-                norm_first=True,
+            self.blocks = nn.ModuleList(
+                PreNormEncoderBlock(d, heads, mlp_ratio, dropout) for _ in range(depth)
             )
-            self.encoder = nn.TransformerEncoder(layer, depth, enable_nested_tensor=False)
             self.final_norm = nn.LayerNorm(d)
         else:
             self.blocks = nn.ModuleList(AdaLNZeroBlock(d, heads, mlp_ratio, dropout) for _ in range(depth))
@@ -118,14 +114,30 @@ class SplineDiT(nn.Module):
         """Velocity ``[B, N, 3]`` of control points ``x`` ``[B, N, 3]`` under ``cond`` ``[B, condition_dim]``."""
         tokens = self.w_in(x.to(self.dtype)) + self.pos
         if self.conditioning == "add":
-            tokens = self.final_norm(self.encoder(tokens + cond.unsqueeze(1)))
-        else:
-            width = 6 * self.hidden_dim
-            for i, blk in enumerate(self.blocks):
-                tokens = blk(tokens, cond[..., i * width : (i + 1) * width])
-            shift, scale = cond[..., self.depth * width :].chunk(2, dim=-1)
-            tokens = modulate(self.final_norm(tokens), shift, scale)
-        return self.out(tokens)
+            batch, n, d = tokens.shape
+            rows = (tokens + cond.unsqueeze(1)).reshape(batch * n, d)
+            for blk in self.blocks:
+                rows = blk(rows, n)
+            return self.out(self.final_norm(rows)).view(batch, n, -1)
+        width = 6 * self.hidden_dim
+        for i, blk in enumerate(self.blocks):
+            tokens = blk(tokens, cond[..., i * width : (i + 1) * width])
+        shift, scale = cond[..., self.depth * width :].chunk(2, dim=-1)
+        return self.out(modulate(self.final_norm(tokens), shift, scale))
+
+    def pack(self) -> SplineDiT:
+        """Pre-pack the encoder blocks' linear layers for CPU inference (``conditioning="add"``; see
+        :class:`PreNormEncoderBlock`); only eval-mode forwards use them. Returns ``self``."""
+        if self.conditioning == "add":
+            for blk in self.blocks:
+                blk.pack(rows_hint=self.n_ctrl)
+        return self
+
+    def _load_from_state_dict(self, state_dict, prefix, *args, **kwargs) -> None:
+        legacy = prefix + "encoder.layers."
+        for key in [k for k in state_dict if k.startswith(legacy)]:
+            state_dict[prefix + "blocks." + key[len(legacy) :]] = state_dict.pop(key)
+        super()._load_from_state_dict(state_dict, prefix, *args, **kwargs)
 
     def forward(self, x: Tensor, tau: Tensor, context: Tensor, target: Tensor) -> Tensor:
         """The straightforward ``v_theta(X_tau, h_tau)``: ``x`` ``[B, N, 3]``, ``tau`` ``[B]``, context ``[B, D]``."""

@@ -1,0 +1,92 @@
+"""The pre-norm encoder block: same math as ``nn.TransformerEncoderLayer``, legacy state dicts, packed CPU path."""
+
+from __future__ import annotations
+
+import copy
+
+import pytest
+import torch
+from heads_helpers import CONTEXT_DIM, HORIZON, TINY
+from torch import nn
+
+from dynfly.heads import SplineDiTHead
+from dynfly.heads.layers import PreNormEncoderBlock, onednn_linear_available
+
+D, HEADS, TOKENS, BATCH = 32, 4, 8, 3
+needs_onednn = pytest.mark.skipif(not onednn_linear_available(), reason="needs oneDNN (MKL-DNN) CPU kernels")
+
+
+def _torch_layer(seed: int = 0) -> nn.TransformerEncoderLayer:
+    torch.manual_seed(seed)
+    layer = nn.TransformerEncoderLayer(
+        D, HEADS, 4 * D, dropout=0.0, activation="gelu", batch_first=True, norm_first=True
+    )
+    with torch.no_grad():  # non-trivial norms and biases too
+        for p in layer.parameters():
+            p.add_(torch.randn_like(p) * 0.1)
+    return layer.eval()
+
+
+def test_block_matches_torch_encoder_layer_after_loading_its_state_dict() -> None:
+    layer = _torch_layer()
+    block = PreNormEncoderBlock(D, HEADS)
+    block.load_state_dict(layer.state_dict())
+    x = torch.randn(BATCH, TOKENS, D)
+    expected = layer(x)
+    got = block(x.reshape(BATCH * TOKENS, D), TOKENS).view(BATCH, TOKENS, D)
+    torch.testing.assert_close(got, expected, atol=1e-5, rtol=1e-5)
+    block.train()  # the training path (dropout 0) is the same function
+    torch.testing.assert_close(block(x.reshape(-1, D), TOKENS).view_as(x), expected, atol=1e-5, rtol=1e-5)
+
+
+def test_legacy_transformer_encoder_checkpoint_loads_into_the_head() -> None:
+    """A state dict of the earlier ``net.encoder.layers.i.*`` layout loads strictly and keeps every weight."""
+    head = SplineDiTHead(CONTEXT_DIM, HORIZON, **TINY)
+    legacy = {}
+    for key, value in head.state_dict().items():
+        legacy[key] = value.clone()
+    layers = [_torch_layer(seed) for seed in range(TINY["depth"])]
+    for key in [k for k in legacy if k.startswith("net.blocks.")]:
+        del legacy[key]
+    for i, layer in enumerate(layers):
+        for name, value in layer.state_dict().items():
+            legacy[f"net.encoder.layers.{i}.{name}"] = value
+    head.load_state_dict(legacy)  # strict
+    torch.testing.assert_close(head.net.blocks[1].qkv.weight, layers[1].self_attn.in_proj_weight)
+    torch.testing.assert_close(head.net.blocks[0].fc2.bias, layers[0].linear2.bias)
+    torch.testing.assert_close(head.net.blocks[1].norm2.weight, layers[1].norm2.weight)
+
+
+@needs_onednn
+@pytest.mark.parametrize("dtype, atol", [(torch.float32, 1e-5), (torch.bfloat16, 0.1)])
+def test_packed_block_equals_the_plain_block(dtype: torch.dtype, atol: float) -> None:
+    block = PreNormEncoderBlock(D, HEADS).to(dtype)
+    block.load_state_dict(_torch_layer().to(dtype).state_dict())
+    block.eval()
+    x = torch.randn(BATCH * TOKENS, D).to(dtype)
+    with torch.no_grad():
+        plain = block(x, TOKENS)
+        block.pack(rows_hint=TOKENS)
+        packed = block(x, TOKENS)
+        assert block.train()(x, TOKENS).dtype == dtype and block.eval() is block  # training ignores the packs
+    assert plain.abs().max() > 0.5
+    torch.testing.assert_close(packed.float(), plain.float(), atol=atol, rtol=0)
+
+
+@needs_onednn
+def test_packs_are_dropped_by_copies_and_moves_and_skipped_while_tracing() -> None:
+    block = PreNormEncoderBlock(D, HEADS).eval()
+    block.pack(rows_hint=TOKENS)
+    assert copy.deepcopy(block)._packed is None
+    block.to(torch.float64)
+    assert block._packed is None
+    head = SplineDiTHead(CONTEXT_DIM, HORIZON, **TINY).eval()
+    assert head.inference_net().blocks[0]._packed is not None
+    seen = []
+
+    def probe(x: torch.Tensor) -> torch.Tensor:
+        seen.append(head.inference_net() is head.net)  # while tracing: the plain fp32 network
+        return x * 2
+
+    torch.jit.trace(probe, (torch.randn(2, 3),), check_trace=False)
+    assert seen == [True]
