@@ -71,3 +71,14 @@ def test_bad_checkpoints(tmp_path):
     with pytest.raises(ValueError, match="no 'dynfly_config'"):
         MotionLayer.from_checkpoint(tmp_path / "bare.ckpt")
     assert schema.CONTEXT == "context"
+
+
+def test_the_package_exposes_motion_layer_lazily():
+    import subprocess
+    import sys
+
+    import dynfly
+
+    assert dynfly.MotionLayer is MotionLayer
+    probe = "import sys, dynfly; print('torch' in sys.modules)"
+    assert subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True).stdout.strip() == "False"
