@@ -37,7 +37,7 @@ def test_generate_matches_the_trained_module(ckpt):
 
 
 def test_plan_uses_the_checkpoint_front_end(ckpt):
-    from fe_batch import make_batch
+    from synthetic_batch import make_batch
 
     path, module = ckpt
     layer = MotionLayer.from_checkpoint(path, with_front_end=True)

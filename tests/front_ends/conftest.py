@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 import torch
-from fe_synthetic import make_batch
+from synthetic_batch import make_batch
 
 
 @pytest.fixture(scope="session")

@@ -6,6 +6,7 @@ into the next ``horizon`` waypoints ``[B, T, 3]`` in the current body frame (x f
 
 from __future__ import annotations
 
+import torch
 from torch import Tensor, nn
 
 from dynfly.types import Intent
@@ -59,3 +60,26 @@ def check_expert(expert: Tensor, horizon: int) -> None:
         raise ValueError(
             f"head: expert waypoints must be [B, {horizon}, 3] (horizon={horizon}), got {tuple(expert.shape)}"
         )
+
+
+class RegressionHead(TrajectoryHead):
+    """A deterministic head: ``forward(context [B, D], target [B, 3]) -> waypoints [B, T, 3]``.
+
+    Subclasses set ``horizon``, ``context_dim`` and ``dyn_loss`` and implement ``forward``; training applies the
+    dynamic-aware loss to the forward output, generation returns it (``steps`` and ``noise`` are ignored).
+    """
+
+    context_dim: int
+
+    def forward(self, context: Tensor, target: Tensor) -> Tensor:
+        raise NotImplementedError
+
+    def loss(self, intent: Intent, expert: Tensor) -> dict[str, Tensor]:
+        context, target = head_inputs(intent, self.context_dim)
+        check_expert(expert, self.horizon)
+        return self.dyn_loss.compute(self(context, target), expert, target)
+
+    @torch.no_grad()
+    def generate(self, intent: Intent, *, steps: int | None = None, noise: Tensor | None = None) -> Tensor:
+        """Deterministic: ``steps`` and ``noise`` are ignored."""
+        return self(*head_inputs(intent, self.context_dim))

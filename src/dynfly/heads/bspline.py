@@ -10,14 +10,13 @@ from __future__ import annotations
 import torch
 from torch import Tensor
 
-from dynfly.heads.base import TrajectoryHead, check_expert, head_inputs
+from dynfly.heads.base import RegressionHead
 from dynfly.heads.layers import mlp
 from dynfly.motion import bspline
 from dynfly.motion.losses import DynamicAwareLoss
-from dynfly.types import Intent
 
 
-class BSplineHead(TrajectoryHead):
+class BSplineHead(RegressionHead):
     """``Phi MLP([f, g])``: ``n_ctrl`` control points of degree ``degree`` (``"auto"``: ``min(3, n_ctrl - 1)``)."""
 
     def __init__(
@@ -45,13 +44,3 @@ class BSplineHead(TrajectoryHead):
     def forward(self, context: Tensor, target: Tensor) -> Tensor:
         """Decoded waypoints ``[B, T, 3]``."""
         return bspline.decode(self.control_points(context, target), self.basis)
-
-    def loss(self, intent: Intent, expert: Tensor) -> dict[str, Tensor]:
-        context, target = head_inputs(intent, self.context_dim)
-        check_expert(expert, self.horizon)
-        return self.dyn_loss.compute(self(context, target), expert, target)
-
-    @torch.no_grad()
-    def generate(self, intent: Intent, *, steps: int | None = None, noise: Tensor | None = None) -> Tensor:
-        """Deterministic: ``steps`` and ``noise`` are ignored."""
-        return self(*head_inputs(intent, self.context_dim))

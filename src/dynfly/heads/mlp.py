@@ -9,13 +9,12 @@ from __future__ import annotations
 import torch
 from torch import Tensor
 
-from dynfly.heads.base import TrajectoryHead, check_expert, head_inputs
+from dynfly.heads.base import RegressionHead
 from dynfly.heads.layers import mlp
 from dynfly.motion.losses import DynamicAwareLoss
-from dynfly.types import Intent
 
 
-class MLPHead(TrajectoryHead):
+class MLPHead(RegressionHead):
     """``MLP([f, g]) -> [B, T, 3]``; ``layers`` hidden layers of width ``hidden_dim``."""
 
     def __init__(
@@ -35,13 +34,3 @@ class MLPHead(TrajectoryHead):
     def forward(self, context: Tensor, target: Tensor) -> Tensor:
         """Waypoints ``[B, T, 3]`` from the pooled context ``[B, D]`` and target ``[B, 3]``."""
         return self.mlp(torch.cat([context, target.to(context.dtype)], dim=-1)).reshape(-1, self.horizon, 3)
-
-    def loss(self, intent: Intent, expert: Tensor) -> dict[str, Tensor]:
-        context, target = head_inputs(intent, self.context_dim)
-        check_expert(expert, self.horizon)
-        return self.dyn_loss.compute(self(context, target), expert, target)
-
-    @torch.no_grad()
-    def generate(self, intent: Intent, *, steps: int | None = None, noise: Tensor | None = None) -> Tensor:
-        """Deterministic: ``steps`` and ``noise`` are ignored."""
-        return self(*head_inputs(intent, self.context_dim))
