@@ -12,6 +12,7 @@ instruction_layers: 0
 instruction_pooling: attention
 fusion_layers: 1
 history: ${data.history}
+history_dropout: 0.5      # training: fraction of samples whose history is hidden (the goal must steer)
 odometry_scale: 100.0     # metres: odometry positions are divided by this in the goal encoder
 odometry_bands: 2         # Fourier bands of the odometry position (wavelengths 2, 4, ... x odometry_scale)
 context_tokens: false

@@ -81,4 +81,7 @@ def test_the_package_exposes_motion_layer_lazily():
 
     assert dynfly.MotionLayer is MotionLayer
     probe = "import sys, dynfly; print('torch' in sys.modules)"
-    assert subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True).stdout.strip() == "False"
+    assert (
+        subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True).stdout.strip()
+        == "False"
+    )

@@ -55,7 +55,11 @@ def write_episode(
         "index": index,
         "length": len(index),
         "conversations": [
-            {"from": "human", "value": "<image>\nThere is a target in the left front of uav. A red car."},
+            {
+                "from": "human",
+                "value": "<image>\nThere is a target in the left front of uav. "
+                "The target is at a yaw angle of -37.5 degrees from you. A red car.",
+            },
             {"from": "gpt", "value": ""},
         ],
     }

@@ -66,6 +66,11 @@ def test_yaw_90_puts_north_on_the_left(tree):
     # past positions (image frames 0 and 1: 10 m and 5 m south) lie to the right: body y = +10, +5
     np.testing.assert_allclose(later[schema.HISTORY][-2:], [[0, 10, 0], [0, 5, 0]], atol=1e-6)
     assert later[schema.HISTORY_MASK].tolist() == [False, False, True, True]
+    # odometry from trajectory_raw_detailed: 10 m north of the first image frame, whose nose points east -> left
+    np.testing.assert_allclose(sample[schema.ODOMETRY], [0, 0, 0, 0], atol=1e-6)
+    np.testing.assert_allclose(later[schema.ODOMETRY], [0, -10, 0, 0], atol=1e-6)
+    np.testing.assert_allclose(later[schema.INSTRUCTION_NUMBERS], [-37.5, 0, 0, 0])
+    assert later[schema.INSTRUCTION_NUMBERS_MASK].tolist() == [True, False, False, False]
 
 
 def test_depth_pngs_are_metres_and_resized(tree):

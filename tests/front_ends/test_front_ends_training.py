@@ -4,12 +4,12 @@ from __future__ import annotations
 
 import pytest
 import torch
-from fe_synthetic import make_batch
 
 from dynfly.data import schema
 from dynfly.front_ends.longfly import LongFlyFrontEnd
 from dynfly.front_ends.oracle import OracleFrontEnd
 from dynfly.front_ends.spatialfly import SpatialFlyFrontEnd
+from synthetic_batch import make_batch
 
 SMALL = {"context_dim": 32, "hidden_dim": 32, "heads": 4}
 LEARNED = {"longfly": LongFlyFrontEnd, "spatialfly": SpatialFlyFrontEnd}
@@ -33,7 +33,8 @@ def test_intent_error_falls(name, batch):
         terms["intent"].backward()
         opt.step()
     after = target_error(fe, batch)
-    assert after < 0.4 * before, (before, after)
+    # both start from the mean of their candidate targets (already near the expert's 5 m step ahead)
+    assert after < 0.8 * before and after < 0.35, (before, after)
 
 
 @pytest.mark.parametrize("name", sorted(LEARNED))

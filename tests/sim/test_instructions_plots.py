@@ -1,11 +1,16 @@
-"""Instruction template (direction, yaw angle, caption) and the episode plots."""
+"""Instruction template (direction, yaw angle, distance, caption) and the episode plots."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from dynfly.sim.instructions import direction_word, make_instruction, relative_yaw_deg
+from dynfly.sim.instructions import (
+    direction_word,
+    horizontal_distance,
+    make_instruction,
+    relative_yaw_deg,
+)
 from dynfly.sim.plots import plot_episodes
 
 
@@ -30,10 +35,13 @@ def test_instruction_from_pose_and_end():
     start = np.array([0.0, 0.0, -2.0])
     assert relative_yaw_deg(start, 0.0, np.array([10.0, 10.0, -5.0])) == pytest.approx(45.0)
     assert relative_yaw_deg(start, np.pi / 2, np.array([10.0, 0.0, -5.0])) == pytest.approx(-90.0)
+    assert horizontal_distance(start, np.array([3.0, 4.0, -9.0])) == pytest.approx(
+        5.0
+    )  # 3-4-5, height ignored
     text = make_instruction(start, 0.0, np.array([10.0, 10.0 * np.tan(np.radians(37.0)), -5.0]), "A red car.")
     assert text == (
-        "There is a target in the right front of uav. The target is at a yaw angle of 37.0 degrees from you. "
-        "A red car. Please control the drone and find the target."
+        "There is a target in the right front of uav. The target is at a yaw angle of 37.0 degrees from you, "
+        "13 meters away. A red car. Please control the drone and find the target."
     )
 
 

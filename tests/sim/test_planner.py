@@ -123,3 +123,21 @@ def test_planned_paths_take_off_low_climb_gently_and_cruise(planned):
         dz = np.abs(np.diff(h))
         assert dz.max() < 0.95  # no vertical jumps (1 m steps)
         assert np.quantile(dz / horizontal, 0.98) <= 0.81  # climb / descent slope 0.8 (tight corners aside)
+
+
+def test_the_planner_cruise_replaces_the_requested_one():
+    # an empty 400 m field: a 300 m leg-to-leg flight climbs at slope 0.8 to the planner's cruise, whatever was asked
+    start = np.array([20.0, 20.0, -2.0])
+    leg_a, leg_b = np.array([320.0, 20.0]), np.array([340.0, 20.0])
+    fixed = Planner(np.zeros((0, 6)), 400.0, cruise=50.0)
+    for asked in (20.0, 80.0):
+        path, _ = fixed.plan(start, leg_a, leg_b, 10.0, asked, 0.0)
+        assert -path[:, 2].min() == pytest.approx(50.0, abs=1e-6)
+        np.testing.assert_allclose(-path[-1, 2], 10.0, atol=1e-6)  # the final leg flown level
+    assert Planner(np.zeros((0, 6)), 400.0, cruise=50.0).plan(start, leg_a, leg_b, 48.0, 20.0, 0.0)[0][
+        :, 2
+    ].min() == pytest.approx(-53.0, abs=1e-6)  # at least 5 m over the final leg
+    free, _ = Planner(np.zeros((0, 6)), 400.0, cruise=None).plan(start, leg_a, leg_b, 10.0, 30.0, 0.0)
+    assert -free[:, 2].min() == pytest.approx(30.0, abs=1e-6)  # None: each call's own cruise
+    with pytest.raises(ValueError, match="cruise"):
+        Planner(np.zeros((0, 6)), 400.0, cruise=2.0)

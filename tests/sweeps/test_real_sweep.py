@@ -12,8 +12,15 @@ from helpers import run_module
 @pytest.mark.slow
 def test_compatibility_sweep_runs_and_aggregates(tmp_path) -> None:
     result = run_module(
-        "dynfly.train", "-cd", "sweeps", "-cn", "compatibility", "debug=fast", "hydra.sweeper.params.seed=0",
-        f"paths.log_dir={tmp_path}", "eval.splits=[unseen_map,unseen_object]",
+        "dynfly.train",
+        "-cd",
+        "sweeps",
+        "-cn",
+        "compatibility",
+        "debug=fast",
+        "hydra.sweeper.params.seed=0",
+        f"paths.log_dir={tmp_path}",
+        "eval.splits=[unseen_map,unseen_object]",
     )
     assert result.returncode == 0, result.stderr[-4000:]
     (sweep_dir,) = (tmp_path / "sweeps" / "compatibility").iterdir()

@@ -68,7 +68,10 @@ def run(s: BenchSettings) -> list[Row]:
     single = pool[: s.single_episodes]
     from dynfly.sim.policies import ExpertPolicy
 
-    policies = {"the loop (expert policy)": ExpertPolicy(), "with the base_dyn model": NudgedExpertPolicy(s.smoke)}
+    policies = {
+        "the loop (expert policy)": ExpertPolicy(),
+        "with the base_dyn model": NudgedExpertPolicy(s.smoke),
+    }
     rows = []
     for label, policy in policies.items():
         _episode_steps_per_s(world, policy, single[:1], 1, s)  # warm-up (caches, allocator)

@@ -5,7 +5,10 @@ Layout read (one folder per episode, ``<root>/<Map>/<uuid>/``):
 - ``merged_data.json``: ``trajectory_raw_detailed`` (every log frame: ``position [x, y, z]`` world NED metres,
   ``orientation [qx, qy, qz, qw]``) is the reference path; ``index`` lists the log frames that have images (one
   image frame every ~5 log frames); ``length`` (optional) must equal ``len(index)``; ``conversations[0].value`` is
-  the instruction (a leading ``<image>`` tag is dropped).
+  the instruction (a leading ``<image>`` tag is dropped). The samples' ``ODOMETRY`` (the pose relative to the first
+  image frame, in its body frame, as in the file's ``trajectory`` rows) is computed from ``trajectory_raw_detailed``
+  at the ``index`` frames, and ``INSTRUCTION_NUMBERS`` are parsed from the instruction (e.g. the yaw angle to the
+  trajectory end), both by :func:`~dynfly.data.episode.make_sample`.
 - ``mark.json``: ``target.position [x, y, z]`` (the target object, world) and ``object_name``.
 - ``object_description.json`` (optional): a list of caption strings (kept in ``Episode.extras["descriptions"]``).
 - ``<view>camera_depth/NNNNNN.png`` (``view`` in front, rear, left, right, down): uint8 depth, metres = value / 2.55,

@@ -19,9 +19,8 @@ from dynfly.front_ends.encoders import (
     SlotMemory,
     ViewEncoder,
     WaypointHistoryEncoder,
-    mlp,
 )
-from dynfly.front_ends.goal import GoalEncoder, goal_inputs
+from dynfly.front_ends.goal import CandidateTarget, GoalEncoder, goal_inputs
 from dynfly.front_ends.learned import LearnedFrontEnd
 from dynfly.types import Intent
 
@@ -39,7 +38,11 @@ class LongFlyFrontEnd(LearnedFrontEnd):
     - fusion: ``fusion_layers`` transformer layers over [instruction, views, slots, motion, goal] (with type
       embeddings), then ``tokens`` queries conditioned on the instruction and the goal read out the fused set
       -> context;
-    - target: an MLP on the pooled context, the instruction and the goal token -> [B, 3].
+    - target: an MLP on the pooled context, the instruction and the goal token weighs candidate targets toward
+      the instruction's bearing and adds a residual (:class:`~dynfly.front_ends.goal.CandidateTarget`) -> [B, 3].
+
+    ``history_dropout``: while training, the fraction of samples whose history is hidden (mask all False), so that
+    the goal, not the continuation of the past motion, is learned to steer (the closed loop leaves the reference).
     """
 
     def __init__(
@@ -58,6 +61,7 @@ class LongFlyFrontEnd(LearnedFrontEnd):
         history: int = 4,
         odometry_scale: float = 100.0,
         odometry_bands: int = 2,
+        history_dropout: float = 0.0,
         context_tokens: bool = False,
         intent_weight: float = 1.0,
         intent_loss: str = "traveluav",
@@ -69,6 +73,9 @@ class LongFlyFrontEnd(LearnedFrontEnd):
             context_dim, context_tokens, intent_weight, intent_loss, detach_target, freeze, checkpoint
         )
         d = self.context_dim
+        if not 0.0 <= history_dropout < 1.0:
+            raise ValueError(f"front_end.history_dropout must lie in [0, 1), got {history_dropout!r}")
+        self.history_dropout = float(history_dropout)
         if d % heads:
             raise ValueError(f"front_end.context_dim={d} must be divisible by front_end.heads={heads}")
         self.views = ViewEncoder(d, channels=channels, semantic_dim=semantic_dim)
@@ -85,16 +92,19 @@ class LongFlyFrontEnd(LearnedFrontEnd):
         )
         self.fusion = nn.TransformerEncoder(layer, fusion_layers, enable_nested_tensor=False)
         self.readout = AttentionReadout(d, tokens=tokens, heads=heads)
-        self.target_head = mlp(3 * d, hidden_dim, 3)
+        self.target_head = CandidateTarget(3 * d, hidden_dim)
         self.finish_init()
 
     def forward(self, batch: dict[str, Tensor]) -> Intent:
         instr = self.instruction(batch[schema.INSTRUCTION])[2]  # [B, D]
         views = self.views(batch[schema.DEPTH], batch.get(schema.SEMANTIC))  # [B, V, D]
         mask = batch[schema.HISTORY_MASK].bool()
+        if self.training and self.history_dropout > 0:
+            mask = mask & (torch.rand(mask.shape[0], 1, device=mask.device) >= self.history_dropout)
         slots = self.memory(batch[schema.HISTORY_DEPTH], mask)  # [B, S, D]
         motion = self.motion(batch[schema.HISTORY], mask)  # [B, D]
-        goal = self.goal(*goal_inputs(batch))  # [B, D]
+        odometry, numbers, numbers_mask = goal_inputs(batch)
+        goal = self.goal(odometry, numbers, numbers_mask)  # [B, D]
         fused = torch.cat(
             [
                 (instr + self.types[0])[:, None],
@@ -107,5 +117,6 @@ class LongFlyFrontEnd(LearnedFrontEnd):
         )
         fused = self.fusion(fused)
         tokens = self.readout(fused, bias=instr + goal)  # [B, tokens, D]
-        target = self.target_head(torch.cat([tokens.mean(dim=1), instr, goal], dim=-1))
+        features = torch.cat([tokens.mean(dim=1), instr, goal], dim=-1)
+        target = self.target_head(features, odometry, numbers, numbers_mask)
         return self.emit(tokens, target)

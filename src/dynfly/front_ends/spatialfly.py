@@ -22,7 +22,7 @@ from dynfly.front_ends.encoders import (
     mlp,
     normalise_depth,
 )
-from dynfly.front_ends.goal import GoalEncoder, goal_inputs
+from dynfly.front_ends.goal import CandidateTarget, GoalEncoder, goal_inputs
 from dynfly.front_ends.learned import LearnedFrontEnd
 from dynfly.front_ends.lifting import lift_depth, view_rotations
 from dynfly.types import Intent
@@ -99,7 +99,9 @@ class SpatialFlyFrontEnd(LearnedFrontEnd):
     ODOMETRY [B, 4] + INSTRUCTION_NUMBERS [B, K] -> goal token [B, E] (positions scaled by ``odometry_scale``
     metres, ``odometry_bands`` Fourier bands); ``tokens`` queries biased by the instruction (attention-pooled words)
     and the goal read out [aligned tokens, instruction, goal] and are projected to D = ``context_dim`` -> context;
-    an MLP on the pooled context, the instruction and the goal predicts the target [B, 3] (body frame, metres).
+    an MLP on the pooled context, the instruction and the goal weighs candidate targets toward the instruction's
+    bearing and adds a residual (:class:`~dynfly.front_ends.goal.CandidateTarget`) -> target [B, 3] (body frame,
+    metres).
     ``depth_kind``: ``planar`` (distance along the optical axis) or ``perspective`` (along the ray).
     """
 
@@ -147,7 +149,7 @@ class SpatialFlyFrontEnd(LearnedFrontEnd):
         self.goal = GoalEncoder(e, hidden=max(e, 64), scale=odometry_scale, bands=odometry_bands)
         self.readout = AttentionReadout(e, tokens=tokens, heads=heads)
         self.out = nn.Sequential(nn.Linear(e, d), nn.LayerNorm(d))
-        self.target_head = mlp(3 * e, e, 3)
+        self.target_head = CandidateTarget(3 * e, e)
         self.finish_init()
 
     def forward(self, batch: dict[str, Tensor]) -> Intent:
@@ -160,8 +162,10 @@ class SpatialFlyFrontEnd(LearnedFrontEnd):
         geometry = self.geometry(points, depth)
         fused = self.align(self.semantic(semantic, depth), geometry)
         instr = self.instruction(batch[schema.INSTRUCTION])[2]
-        goal = self.goal(*goal_inputs(batch))  # [B, E]
+        odometry, numbers, numbers_mask = goal_inputs(batch)
+        goal = self.goal(odometry, numbers, numbers_mask)  # [B, E]
         kv = torch.cat([fused, instr[:, None], goal[:, None]], dim=1)
         tokens = self.readout(kv, bias=instr + goal)  # [B, tokens, E]
-        target = self.target_head(torch.cat([tokens.mean(dim=1), instr, goal], dim=-1))
+        features = torch.cat([tokens.mean(dim=1), instr, goal], dim=-1)
+        target = self.target_head(features, odometry, numbers, numbers_mask)
         return self.emit(self.out(tokens), target)

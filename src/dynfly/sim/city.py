@@ -69,13 +69,17 @@ def _grid_lines(
     return blocks
 
 
+#: the tallest building a city can have (m); the planner's fixed cruise altitude clears it.
+MAX_BUILDING_HEIGHT = 90.0
+
+
 def _building_height(rng: np.random.Generator) -> float:
     kind = rng.random()
     if kind < 0.6:
         return float(rng.uniform(8.0, 30.0))
     if kind < 0.9:
         return float(rng.uniform(30.0, 55.0))
-    return float(rng.uniform(55.0, 90.0))
+    return float(rng.uniform(55.0, MAX_BUILDING_HEIGHT))
 
 
 def _buildings_in_block(lo: np.ndarray, hi: np.ndarray, rng: np.random.Generator) -> list[list[float]]:

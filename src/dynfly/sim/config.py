@@ -16,7 +16,7 @@ DEFAULT_EPISODES: dict[str, int] = {
     "unseen_map": 40,
     "unseen_object": 40,
 }
-GENERATOR_VERSION = 1  # bump when generated content changes for the same settings
+GENERATOR_VERSION = 2  # bump when generated content changes for the same settings
 
 
 def map_names(n_maps: int) -> list[str]:

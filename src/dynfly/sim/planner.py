@@ -13,6 +13,7 @@ import math
 import numpy as np
 
 from dynfly.geometry import yaw_to_quat
+from dynfly.sim.city import MAX_BUILDING_HEIGHT
 
 
 def height_grid(boxes: np.ndarray, size: float, cell: float, inflate: float) -> np.ndarray:
@@ -169,17 +170,34 @@ def headings(points: np.ndarray, start_yaw: float) -> np.ndarray:
     return yaw
 
 
+DEFAULT_CRUISE = (
+    MAX_BUILDING_HEIGHT + 3.0
+)  # m above ground: clears every building, so references fly straight
+CRUISE_OVER_LEG = 5.0  # metres the cruise altitude keeps above the final leg
+
+
 class Planner:
     """Reference paths through one city.
 
     ``cell``: grid resolution (m); ``clearance``: horizontal and vertical margin kept from every box (m);
-    ``climb``: the steepest climb / descent (metres up per metre along the path).
+    ``climb``: the steepest climb / descent (metres up per metre along the path); ``cruise``: the cruise altitude
+    (m above ground) of every reference, at least :data:`CRUISE_OVER_LEG` over its final leg, so that the height
+    to fly follows from the distances flown and left (None: each :meth:`plan` call's own ``cruise``).
     """
 
     def __init__(
-        self, boxes: np.ndarray, size: float, cell: float = 4.0, clearance: float = 3.0, climb: float = 0.8
+        self,
+        boxes: np.ndarray,
+        size: float,
+        cell: float = 4.0,
+        clearance: float = 3.0,
+        climb: float = 0.8,
+        cruise: float | None = DEFAULT_CRUISE,
     ):
+        if cruise is not None and not cruise > clearance:
+            raise ValueError(f"planner: cruise={cruise!r} must exceed clearance={clearance!r} (metres)")
         self.size, self.cell, self.clearance, self.climb = size, cell, clearance, climb
+        self.cruise = None if cruise is None else float(cruise)
         self.heights = height_grid(boxes, size, cell, clearance)
 
     def cell_of(self, xy: np.ndarray) -> tuple[int, int]:
@@ -227,7 +245,10 @@ class Planner:
         """A reference from ``start`` (world ``[3]``) to the final leg ``leg_start_xy -> leg_end_xy`` flown level at
         ``leg_altitude``; cruise at ``cruise`` m in between. Returns positions ``[N, 3]`` and quaternions
         ``[N, 4]`` exactly ``spacing`` m apart (the last step may be shorter), or None when no route exists (or the climb
-        cannot clear what stands right after the take-off point)."""
+        cannot clear what stands right after the take-off point). The planner's own ``cruise``, when set, replaces
+        the ``cruise`` given here."""
+        if self.cruise is not None:
+            cruise = max(self.cruise, leg_altitude + CRUISE_OVER_LEG)
         route = self.route(start[:2], leg_start_xy, cruise)
         if route is None:
             return None
