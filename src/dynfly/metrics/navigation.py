@@ -20,10 +20,9 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
-import torch
-from torchmetrics import Metric
 
 from dynfly.metrics.dtw import dtw_ragged
+from dynfly.metrics.episode_mean import EpisodeMean
 from dynfly.metrics.names import NAVIGATION_METRICS
 from dynfly.metrics.paths import as_points, dedupe_consecutive, path_length
 from dynfly.types import EpisodeLog
@@ -84,7 +83,7 @@ def navigation_values(
     return out
 
 
-class NavigationMetrics(Metric):
+class NavigationMetrics(EpisodeMean):
     """Mean SR, OSR, NE, SPL, NDTW, SDTW over the episodes passed to :meth:`update`.
 
     States are per-metric sums and an episode count (``dist_reduce_fx="sum"``), so the result over several
@@ -92,32 +91,15 @@ class NavigationMetrics(Metric):
     percent (NE in metres); with no episodes every value is NaN.
     """
 
-    full_state_update = False
     higher_is_better = None
 
     def __init__(self, eta: float = 3.0, success_radius: float = 20.0, **kwargs) -> None:
-        super().__init__(**kwargs)
+        super().__init__(NAVIGATION_METRICS, **kwargs)
         if eta <= 0:
             raise ValueError(f"eta must be > 0, got {eta}")
         self.eta = float(eta)
         self.success_radius = float(success_radius)
-        for name in NAVIGATION_METRICS:
-            self.add_state(
-                f"sum_{name}", default=torch.tensor(0.0, dtype=torch.float64), dist_reduce_fx="sum"
-            )
-        self.add_state("episodes", default=torch.tensor(0, dtype=torch.long), dist_reduce_fx="sum")
 
     def update(self, logs: Sequence[EpisodeLog]) -> None:
         values = navigation_values(logs, self.eta, self.success_radius)
-        for name in NAVIGATION_METRICS:
-            state = getattr(self, f"sum_{name}")
-            setattr(self, f"sum_{name}", state + float(values[name].sum()))
-        self.episodes = self.episodes + len(logs)
-
-    def compute(self) -> dict[str, torch.Tensor]:
-        count = self.episodes.to(torch.float64)
-        nan = torch.tensor(float("nan"), dtype=torch.float64)
-        return {
-            name: getattr(self, f"sum_{name}") / count if count > 0 else nan.clone()
-            for name in NAVIGATION_METRICS
-        }
+        self.accumulate({name: float(values[name].sum()) for name in NAVIGATION_METRICS}, len(logs))

@@ -20,8 +20,8 @@ from typing import Any
 
 import numpy as np
 import torch
-from torchmetrics import Metric
 
+from dynfly.metrics.episode_mean import EpisodeMean
 from dynfly.metrics.names import QUALITY_METRICS
 from dynfly.metrics.paths import as_points, dedupe_consecutive
 from dynfly.types import EpisodeLog
@@ -76,7 +76,7 @@ def quality_values(logs: Sequence[EpisodeLog]) -> dict[str, np.ndarray]:
     return {name: np.array([r[name] for r in rows], dtype=np.float64) for name in QUALITY_METRICS}
 
 
-class TrajectoryQuality(Metric):
+class TrajectoryQuality(EpisodeMean):
     """Episode-averaged SmoothMean, SmoothVar, TurnMean, TurnVar.
 
     ``update`` takes episode logs (their ``flown`` paths), plain paths ``[N, 3]``, or a batch of predicted
@@ -85,37 +85,17 @@ class TrajectoryQuality(Metric):
     returns ``{metric: scalar tensor}``; NaN when no episode had three distinct points.
     """
 
-    full_state_update = False
     higher_is_better = False
 
     def __init__(self, eps: float = TURN_EPS, **kwargs) -> None:
-        super().__init__(**kwargs)
+        super().__init__(QUALITY_METRICS, **kwargs)
         self.eps = float(eps)
-        for name in QUALITY_METRICS:
-            self.add_state(
-                f"sum_{name}", default=torch.tensor(0.0, dtype=torch.float64), dist_reduce_fx="sum"
-            )
-        self.add_state("episodes", default=torch.tensor(0, dtype=torch.long), dist_reduce_fx="sum")
 
     def update(self, paths: Sequence[EpisodeLog | Any] | torch.Tensor) -> None:
         if isinstance(paths, torch.Tensor) and paths.ndim == 3:  # a batch of predicted waypoints [B, T, 3]
             values = batch_quality(paths, self.eps)
-            for name in QUALITY_METRICS:
-                state = getattr(self, f"sum_{name}")
-                setattr(self, f"sum_{name}", state + values[name].sum().to(state.device))
-            self.episodes = self.episodes + paths.shape[0]
+            self.accumulate({name: values[name].sum() for name in QUALITY_METRICS}, paths.shape[0])
             return
         rows = [path_quality(p.flown if isinstance(p, EpisodeLog) else p, self.eps) for p in paths]
         rows = [r for r in rows if not np.isnan(r["SmoothMean"])]
-        for name in QUALITY_METRICS:
-            state = getattr(self, f"sum_{name}")
-            setattr(self, f"sum_{name}", state + float(sum(r[name] for r in rows)))
-        self.episodes = self.episodes + len(rows)
-
-    def compute(self) -> dict[str, torch.Tensor]:
-        count = self.episodes.to(torch.float64)
-        nan = torch.tensor(float("nan"), dtype=torch.float64)
-        return {
-            name: getattr(self, f"sum_{name}") / count if count > 0 else nan.clone()
-            for name in QUALITY_METRICS
-        }
+        self.accumulate({name: sum(r[name] for r in rows) for name in QUALITY_METRICS}, len(rows))
