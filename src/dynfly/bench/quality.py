@@ -36,7 +36,8 @@ def load_checkpoint(path: str):
 
 
 def train_tiny(s: BenchSettings):
-    """``(module, cfg)``: the default config (smoke sizes in ``--smoke``) trained for ``quality_train_seconds``."""
+    """``(module, cfg, steps)``: the default config (smoke sizes in ``--smoke``) trained for
+    ``quality_train_seconds``, and the optimizer steps that took."""
     from dynfly.bench.config import compose_train
     from dynfly.bench.training import _first_optimizer
     from dynfly.build import build_datamodule, build_module
@@ -60,8 +61,7 @@ def train_tiny(s: BenchSettings):
                 steps += 1
                 if time.perf_counter() >= deadline:
                     break
-    cfg.bench_trained_steps = steps
-    return module, cfg
+    return module, cfg, steps
 
 
 def run(s: BenchSettings) -> list[Row]:
@@ -75,10 +75,8 @@ def run(s: BenchSettings) -> list[Row]:
         module, cfg = load_checkpoint(s.ckpt)
         origin = f"checkpoint {s.ckpt}"
     else:
-        module, cfg = train_tiny(s)
-        origin = (
-            f"no --ckpt: a tiny model trained {s.quality_train_seconds:g} s ({cfg.bench_trained_steps} steps)"
-        )
+        module, cfg, steps = train_tiny(s)
+        origin = f"no --ckpt: a tiny model trained {s.quality_train_seconds:g} s ({steps} steps)"
     module.eval()
     datamodule = build_datamodule(cfg)
     val = []
