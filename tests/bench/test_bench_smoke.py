@@ -88,3 +88,14 @@ def test_smoke_cli_writes_every_row(tmp_path: Path, session_tmp: Path):
     sampling = {r["name"] for r in data["rows"] if r["section"] == "1 sampling"}
     assert {"batch-1 latency fp32", "batch-16 throughput fp32"} <= sampling
     assert "JSON report" in proc.stdout
+
+
+def test_quality_section_reports_every_solver_and_step_count():
+    settings = BenchSettings.smoke_run(quality=True)
+    rows = [r.to_dict() for r in run_sections(["quality"], settings, log=lambda _m: None)]
+    _check_rows(rows)
+    expected = {
+        f"{solver} {steps} steps" for solver in settings.quality_solvers for steps in settings.quality_steps
+    }
+    assert {r["name"] for r in rows} == expected
+    assert all(r["unit"] == "m ADE" for r in rows)
