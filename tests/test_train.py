@@ -114,3 +114,14 @@ def test_ddp_spawn_trains_two_processes_and_the_checkpoint_loads(tmp_path) -> No
         output_dir=tmp_path / "eval",
     ) as cfg:
         assert "test_seen" in evaluate(cfg)["closed_loop"]
+
+
+def test_evaluate_names_a_missing_or_foreign_checkpoint(tmp_path) -> None:
+    from dynfly.evaluate import load_run_config
+
+    with pytest.raises(FileNotFoundError, match=r"ckpt_path=.*no such checkpoint file"):
+        load_run_config(tmp_path / "absent.ckpt")
+    foreign = tmp_path / "foreign.ckpt"
+    torch.save({"state_dict": {}}, foreign)
+    with pytest.raises(ValueError, match=r"ckpt_path=.*no 'dynfly_config' entry"):
+        load_run_config(foreign)

@@ -76,7 +76,7 @@ def run_closed_loop(
     report = closed_loop_report(
         logs, eta=float(eval_cfg.ndtw_eta), success_radius=float(eval_cfg.success_radius)
     )
-    print_report(report, console=_wide_console())
+    print_report(report)
     if int(eval_cfg.plot_episodes) > 0 and logs:
         from dynfly.sim.plots import plot_episodes
 
@@ -85,15 +85,6 @@ def run_closed_loop(
         )
         _log_images(loggers, pngs)
     return report
-
-
-def _wide_console():
-    """A console wide enough for the paper-shaped tables even when stdout is a pipe (rich defaults to 80)."""
-    import shutil
-
-    from rich.console import Console
-
-    return Console(width=max(220, shutil.get_terminal_size().columns))
 
 
 def _log_images(loggers: Sequence, pngs: Sequence[Path]) -> None:

@@ -12,10 +12,7 @@ from pathlib import Path
 from typing import Any
 
 import hydra
-import torch
 from omegaconf import DictConfig, OmegaConf
-
-from dynfly.errors import ConfigError
 
 log = logging.getLogger(__name__)
 warnings.filterwarnings("ignore", message=".*LeafSpec.*", category=FutureWarning)
@@ -23,15 +20,10 @@ warnings.filterwarnings("ignore", message=".*LeafSpec.*", category=FutureWarning
 
 def load_run_config(ckpt_path: str | Path) -> tuple[DictConfig, dict]:
     """The stored run config and the raw checkpoint of ``ckpt_path`` (clear errors for non-dynfly files)."""
-    path = Path(ckpt_path)
-    if not path.is_file():
-        raise ConfigError(f"ckpt_path: no checkpoint file at {str(path)!r}")
-    checkpoint = torch.load(path, map_location="cpu", weights_only=False)
-    if "dynfly_config" not in checkpoint or "state_dict" not in checkpoint:
-        raise ConfigError(
-            f"ckpt_path: {str(path)!r} is not a dynfly checkpoint (no 'dynfly_config' / 'state_dict')"
-        )
-    return OmegaConf.create(checkpoint["dynfly_config"]), checkpoint
+    from dynfly.front_ends.checkpoint import read_run_checkpoint
+
+    config, checkpoint = read_run_checkpoint(ckpt_path)
+    return OmegaConf.create(config), checkpoint
 
 
 def evaluate(cfg: DictConfig) -> dict[str, Any]:

@@ -17,7 +17,7 @@ from torch import Tensor, nn
 
 from dynfly.build import build_front_end, build_head
 from dynfly.front_ends.base import FrontEnd
-from dynfly.front_ends.checkpoint import load_prefixed, read_checkpoint
+from dynfly.front_ends.checkpoint import load_prefixed, read_run_checkpoint
 from dynfly.geometry import body_to_world
 from dynfly.heads.base import TrajectoryHead
 from dynfly.types import Intent
@@ -51,12 +51,7 @@ class MotionLayer(nn.Module):
         cls, path: str | Path, map_location: str | torch.device = "cpu", with_front_end: bool = False
     ) -> MotionLayer:
         """The head (and with ``with_front_end`` the front-end) of the dynfly checkpoint at ``path``."""
-        ckpt = read_checkpoint(path, map_location)
-        if "dynfly_config" not in ckpt:
-            raise ValueError(
-                f"ckpt_path={str(path)!r}: no 'dynfly_config' entry (not written by dynfly.train?)"
-            )
-        config = ckpt["dynfly_config"]
+        config, ckpt = read_run_checkpoint(path, map_location)
         cfg = config_of(config)
         head = build_head(cfg)
         load_prefixed(head, ckpt, "head.", f"ckpt_path={str(path)!r}")

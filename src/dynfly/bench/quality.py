@@ -22,14 +22,10 @@ SECTION = "quality"
 
 def load_checkpoint(path: str):
     """``(module, cfg)`` rebuilt from a dynfly checkpoint's stored config and weights."""
-    from omegaconf import OmegaConf
-
     from dynfly.build import build_module
+    from dynfly.evaluate import load_run_config
 
-    ckpt = torch.load(path, map_location="cpu", weights_only=False)
-    if "dynfly_config" not in ckpt:
-        raise ValueError(f"--ckpt {path}: not a dynfly checkpoint (no 'dynfly_config' entry)")
-    cfg = OmegaConf.create(ckpt["dynfly_config"])
+    cfg, ckpt = load_run_config(path)
     module = build_module(cfg)
     module.load_state_dict(ckpt["state_dict"])
     return module, cfg

@@ -32,6 +32,16 @@ def read_checkpoint(
     return ckpt
 
 
+def read_run_checkpoint(
+    path: str | Path, map_location: str | torch.device = "cpu", setting: str = "ckpt_path"
+) -> tuple[dict, dict]:
+    """``(run config, checkpoint)`` of a checkpoint written by ``dynfly.train``; clear errors name ``setting``."""
+    ckpt = read_checkpoint(path, map_location, setting)
+    if "dynfly_config" not in ckpt:
+        raise ValueError(f"{setting}={str(path)!r}: no 'dynfly_config' entry (not written by dynfly.train?)")
+    return ckpt["dynfly_config"], ckpt
+
+
 def sub_state_dict(state_dict: dict[str, Tensor], prefix: str) -> dict[str, Tensor]:
     """The entries under ``prefix`` (e.g. ``"front_end."``) with the prefix removed."""
     return {k[len(prefix) :]: v for k, v in state_dict.items() if k.startswith(prefix)}
