@@ -46,8 +46,9 @@ from typing import Any
 from hydra.experimental.callback import Callback
 from omegaconf import DictConfig, OmegaConf
 
+from dynfly.console import wide_console
 from dynfly.metrics.names import DIFFICULTIES, NAVIGATION_METRICS, REPORT_SPLITS
-from dynfly.metrics.tables import Block, Cell, ResultTable, Row, to_rich, wide_console, write_table
+from dynfly.metrics.tables import Block, Cell, ResultTable, Row, to_rich, write_table
 from dynfly.paper_tables import PUBLISHED_SOURCE, paper_table
 
 log = logging.getLogger(__name__)

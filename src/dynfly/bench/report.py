@@ -122,10 +122,11 @@ class Report:
 
     def print_table(self, console: Any = None) -> None:
         """The rows as a rich table, one group per section."""
-        from rich.console import Console
         from rich.table import Table
 
-        console = console or Console(width=None if Console().is_terminal else 170)
+        from dynfly.console import wide_console
+
+        console = wide_console(console)
         table = Table(title=f"dynfly.bench ({self.meta.get('mode', 'full')})", show_lines=False)
         for col, justify in [
             ("section", "left"),

@@ -90,11 +90,11 @@ def print_report(report: Report, console: Any = None) -> None:
     """Print ``report`` as two rich tables like the paper's: navigation metrics and trajectory quality.
 
     Rows are splits, column groups Full / Easy / Hard, headers carry the better-direction arrow; ``n`` is shown
-    per group. ``console`` is a ``rich.console.Console`` (default: :func:`~dynfly.metrics.tables.wide_console`).
+    per group. ``console`` is a ``rich.console.Console`` (default: :func:`~dynfly.console.wide_console`).
     """
     from rich.table import Table
 
-    from dynfly.metrics.tables import wide_console
+    from dynfly.console import wide_console
 
     console = wide_console(console)
     groups = (("Closed-loop navigation", NAVIGATION_METRICS, 2), ("Trajectory quality", QUALITY_METRICS, 3))

@@ -230,17 +230,6 @@ def _csv_float(value: Any) -> str:
     return "" if value is None or math.isnan(value) else repr(float(value))
 
 
-def wide_console(console: Any = None) -> Any:
-    """``console``, or a new rich Console on stdout that is 220 columns wide when stdout is not a terminal
-    (log files and CI), so wide paper tables are not squeezed into 80 columns."""
-    from rich.console import Console
-
-    if console is not None:
-        return console
-    console = Console()
-    return console if console.is_terminal else Console(width=220)
-
-
 def to_rich(table: ResultTable) -> Any:
     """A ``rich.table.Table`` of ``table`` (best values bold)."""
     from rich.table import Table

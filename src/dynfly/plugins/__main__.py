@@ -12,9 +12,9 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from rich.console import Console
 from rich.table import Table
 
+from dynfly.console import wide_console
 from dynfly.plugins.catalog import MODEL_GROUPS, Row, collision_message, collisions, module_collisions, rows
 from dynfly.plugins.discovery import Discovery, discover, plugin_roots
 from dynfly.plugins.errors import PluginError
@@ -76,13 +76,16 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     discovery = discover()
     listing = rows(discovery, None if args.all else MODEL_GROUPS)
-    console = Console()
+    console = wide_console()
     console.print(options_table(listing))
     roots = ", ".join(f"{root} ({source})" for root, source in plugin_roots()) or "none"
-    console.print(f"plugin roots: {roots}; installed plugins: entry-point group 'dynfly.plugins'")
+    # messages hold paths: soft wrap keeps them whole for copying
+    console.print(
+        f"plugin roots: {roots}; installed plugins: entry-point group 'dynfly.plugins'", soft_wrap=True
+    )
     found = problems(discovery, listing, args.check)
     for message in found:
-        console.print(f"[red]problem:[/red] {message}", highlight=False)
+        console.print(f"[red]problem:[/red] {message}", highlight=False, soft_wrap=True)
     return 1 if args.check and found else 0
 
 
