@@ -1,0 +1,81 @@
+"""The commands that complete a partly failed sweep (``--rerun-missing``)."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from datetime import datetime
+from pathlib import Path
+
+from omegaconf import DictConfig, OmegaConf
+
+from dynfly.aggregate.overrides import SEED_KEY, Overrides, split_override, without_seed
+
+
+def rerun_commands(
+    sweep_dir: Path, multirun: DictConfig, incomplete: Sequence[Overrides], entry: str = "dynfly.train"
+) -> list[list[str]]:
+    """Commands that run exactly the ``incomplete`` jobs into ``SWEEP_DIR/rerun-<time>-<i>`` (one command per group
+    of non-seed overrides, its seeds joined as one sweep; one command in all when the set is a full product)."""
+    if not incomplete:
+        return []
+    job = multirun.hydra.job
+    config_dir = _primary_config_dir(multirun)
+    stamp = datetime.now().strftime("%Y-%m-%d_%H-%M-%S-%f")
+    base = ["python", "-m", entry]
+    if config_dir:
+        base += ["-cd", config_dir]
+    base += ["-cn", str(job.config_name), "--multirun"]
+    keep_hydra = [
+        str(o)
+        for o in multirun.hydra.overrides.get("hydra", [])
+        if not str(o)
+        .lstrip("+~")
+        .startswith(("hydra.sweep.", "hydra.sweeper.params", "hydra.run.", "hydra.mode"))
+    ]
+    base += keep_hydra
+    callback = OmegaConf.select(multirun, "hydra.callbacks.aggregate")
+    if callback is not None:
+        plus = "" if "sweep_dir" in callback else "+"
+        base.append(f"{plus}hydra.callbacks.aggregate.sweep_dir={sweep_dir}")
+    return [
+        [*base, f"hydra.sweep.dir={sweep_dir / f'rerun-{stamp}-{i}'}", *combo]
+        for i, combo in enumerate(_as_products(incomplete))
+    ]
+
+
+def _as_products(jobs: Sequence[Overrides]) -> list[Overrides]:
+    """Sweep override lists whose cartesian products are exactly ``jobs``."""
+    keys = [split_override(o)[0] for o in jobs[0]]
+    if all([split_override(o)[0] for o in job] == keys for job in jobs):
+        values = [list(dict.fromkeys(job[i] for job in jobs)) for i in range(len(keys))]
+        size = math.prod(len(v) for v in values)
+        if size == len(set(jobs)):
+            return [tuple(_join(v) for v in values)]
+    by_group: dict[Overrides, list[str]] = {}
+    for job in jobs:
+        by_group.setdefault(without_seed(job), []).extend(o for o in job if split_override(o)[0] == SEED_KEY)
+    out = []
+    for group, seeds in by_group.items():
+        out.append(group + ((_join(list(dict.fromkeys(seeds))),) if seeds else ()))
+    return out
+
+
+def _join(overrides: list[str]) -> str:
+    """``['seed=0', 'seed=2']`` -> ``'seed=0,2'`` (one override, a sweep when several)."""
+    key = overrides[0].partition("=")[0]
+    return f"{key}=" + ",".join(o.partition("=")[2] for o in overrides)
+
+
+def _primary_config_dir(multirun: DictConfig) -> str | None:
+    """The folder the sweep's primary config came from: ``-cd`` when given, else the app's config path."""
+    sources = {str(s.get("provider")): s for s in multirun.hydra.runtime.get("config_sources", [])}
+    for provider in ("command-line", "main"):
+        source = sources.get(provider)
+        if source is not None and str(source.get("schema")) == "file":
+            path = Path(str(source.get("path")))
+            try:
+                return str(path.relative_to(Path.cwd()))
+            except ValueError:
+                return str(path)
+    return None

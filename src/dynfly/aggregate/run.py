@@ -1,0 +1,133 @@
+"""One aggregation of a sweep folder: tables written, missing jobs listed, the summary printed."""
+
+from __future__ import annotations
+
+import json
+import math
+import shlex
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from omegaconf import DictConfig, OmegaConf
+
+from dynfly.aggregate.jobs import SweepStatus, find_jobs, sweep_status
+from dynfly.aggregate.overrides import expected_jobs
+from dynfly.aggregate.rerun import rerun_commands
+from dynfly.aggregate.tables import build_table, group_jobs, render_figure, table_specs
+from dynfly.console import wide_console
+from dynfly.metrics.tables import ResultTable, to_rich, write_table
+
+
+@dataclass
+class Aggregate:
+    sweep_dir: Path
+    status: SweepStatus
+    tables: list[ResultTable]
+    written: list[Path]
+    rerun: list[list[str]]
+
+
+def load_multirun(sweep_dir: Path) -> DictConfig:
+    path = sweep_dir / "multirun.yaml"
+    if not path.exists():
+        raise FileNotFoundError(f"{path} not found: SWEEP_DIR must be the folder of a Hydra multirun")
+    return OmegaConf.load(path)
+
+
+def aggregate(
+    sweep_dir: str | Path,
+    out_dir: str | Path | None = None,
+    *,
+    figure: bool = True,
+    entry: str = "dynfly.train",
+) -> Aggregate:
+    """Read every job of ``sweep_dir``, write the tables (and figure) to ``out_dir`` (default SWEEP_DIR/tables)."""
+    sweep_dir = Path(sweep_dir).resolve()
+    multirun = load_multirun(sweep_dir)
+    out = Path(out_dir) if out_dir is not None else sweep_dir / "tables"
+    jobs = find_jobs(sweep_dir)
+    status = sweep_status(jobs, expected_jobs(multirun))
+    config = multirun.get("dynfly_table")
+    groups = group_jobs(status, config.get("rows") if config is not None else None)
+    dataset = _dataset_name(multirun, config)
+    tables = [build_table(spec, groups, dataset) for spec in table_specs(config, jobs)]
+    written: list[Path] = []
+    for table in tables:
+        written += write_table(table, out).values()
+    figure_spec = config.get("figure") if config is not None else None
+    if figure and figure_spec:
+        name = f"{config.get('name') or 'results'}_sensitivity"
+        written += render_figure(OmegaConf.to_container(figure_spec), groups, out, name)
+    rerun = rerun_commands(sweep_dir, multirun, status.incomplete, entry)
+    summary = _summary(status, tables, rerun)
+    (out / "summary.json").write_text(json.dumps(summary, indent=2, allow_nan=False))
+    written.append(out / "summary.json")
+    return Aggregate(sweep_dir, status, tables, written, rerun)
+
+
+def _dataset_name(multirun: DictConfig, config: DictConfig | None) -> str:
+    if config is not None and config.get("dataset"):
+        return str(config.get("dataset"))
+    choice = OmegaConf.select(multirun, "hydra.runtime.choices.data")
+    return str(choice) if choice else "unknown data"
+
+
+def _summary(status: SweepStatus, tables: Sequence[ResultTable], rerun: list[list[str]]) -> dict:
+    return {
+        "expected": None if status.expected is None else len(status.expected),
+        "finished": len(status.done),
+        "missing": [list(o) for o in status.missing],
+        "failed": [
+            {"overrides": list(j.overrides), "path": str(j.path), "reason": j.status} for j in status.failed
+        ],
+        "rerun": [shlex.join(c) for c in rerun],
+        "tables": {
+            t.key: [
+                {
+                    "source": b.title,
+                    "method": r.label,
+                    "split": c[0],
+                    "difficulty": c[1],
+                    "metric": c[2],
+                    "mean": _finite(r.cells[c].mean),
+                    "std": _finite(r.cells[c].std),
+                    "n": r.cells[c].n,
+                    "best": r.cells[c].best,
+                }
+                for b in t.blocks
+                for r in b.rows
+                for c in t.columns
+            ]
+            for t in tables
+        },
+    }
+
+
+def _finite(value: float) -> float | None:
+    """JSON has no NaN: an empty value is written as null."""
+    return None if value is None or math.isnan(value) else value
+
+
+def print_aggregate(result: Aggregate, console: Any = None) -> None:
+    """The tables, then the sweep's completeness: missing and failed jobs by overrides, and the rerun command."""
+    console = wide_console(console)
+    for table in result.tables:
+        console.print(to_rich(table))
+    status = result.status
+    expected = "?" if status.expected is None else str(len(status.expected))
+    console.print(f"[bold]{len(status.done)}[/bold] of {expected} jobs finished in {result.sweep_dir}")
+    for overrides in status.missing:
+        console.print(f"  [yellow]missing[/yellow] {' '.join(overrides)}")
+    for job in status.failed:
+        console.print(f"  [red]failed[/red]  {' '.join(job.overrides)}  ({job.status}; {job.path})")
+    for job in status.duplicates:
+        console.print(f"  [dim]superseded by a later run[/dim] {job.path}")
+    if result.rerun:
+        console.print(
+            "complete the sweep with `python -m dynfly.aggregate SWEEP_DIR --rerun-missing --run`, or:"
+        )
+        for command in result.rerun:
+            console.print("  " + shlex.join(command), soft_wrap=True, markup=False, highlight=False)
+    console.print(f"tables written to {result.written[0].parent}" if result.written else "nothing written")

@@ -1,0 +1,188 @@
+"""Jobs grouped into the paper's rows, cells as mean +- std over seeds, tables and the sensitivity figure."""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+from omegaconf import DictConfig, OmegaConf
+
+from dynfly.aggregate.jobs import Job, SweepStatus
+from dynfly.aggregate.overrides import Overrides, same_value, split_override, value_string, without_seed
+from dynfly.metrics.names import DIFFICULTIES, NAVIGATION_METRICS, REPORT_SPLITS
+from dynfly.metrics.tables import Block, Cell, ResultTable, Row
+from dynfly.paper_tables import PUBLISHED_SOURCE, paper_table
+
+log = logging.getLogger(__name__)
+
+
+@dataclass
+class Group:
+    label: str
+    overrides: Overrides  # without seed
+    jobs: list[Job]
+
+
+def _row_specs(spec: DictConfig | dict | None) -> list[tuple[str, list[tuple[str, str]]]]:
+    if not spec:
+        return []
+    rows = []
+    for label, selector in (
+        OmegaConf.to_container(spec).items() if isinstance(spec, DictConfig) else spec.items()
+    ):
+        if not isinstance(selector, dict) or not selector:
+            raise ValueError(f"dynfly_table.rows.{label} must map override keys to values, got {selector!r}")
+        rows.append((str(label), [(str(k).lstrip("+~"), value_string(v)) for k, v in selector.items()]))
+    return rows
+
+
+def _matches(overrides: Overrides, selector: list[tuple[str, str]]) -> bool:
+    pairs = [split_override(o) for o in overrides]
+    return all(any(k == key and same_value(v, value) for k, v in pairs) for key, value in selector)
+
+
+def group_jobs(status: SweepStatus, row_spec: DictConfig | dict | None) -> list[Group]:
+    """Groups of finished and incomplete jobs by non-seed overrides, labelled and ordered by ``row_spec``."""
+    keys: list[Overrides] = []
+    for overrides in [*(status.expected or []), *status.done]:
+        key = without_seed(overrides)
+        if key not in keys:
+            keys.append(key)
+    by_key = {k: [j for o, j in status.done.items() if without_seed(o) == k] for k in keys}
+    specs = _row_specs(row_spec)
+    labelled: dict[str, list[Overrides]] = {label: [] for label, _ in specs}
+    unlabelled: list[Overrides] = []
+    for key in keys:
+        candidates = [(len(sel), label) for label, sel in specs if _matches(key, sel)]
+        if candidates:  # the most specific selector wins; among equals, the first row of the sweep file
+            most = max(size for size, _ in candidates)
+            labelled[next(label for size, label in candidates if size == most)].append(key)
+        else:
+            unlabelled.append(key)
+    groups: list[Group] = []
+    for label, members in labelled.items():
+        if not members:
+            groups.append(Group(label, (), []))  # a named row with no job at all: shown empty, never dropped
+        for key in members:
+            shared = set.intersection(*(set(m) for m in members)) if len(members) > 1 else set(key)
+            extra = [o for o in key if o not in shared]
+            name = f"{label} [{', '.join(extra)}]" if extra else label
+            groups.append(Group(name, key, by_key[key]))
+    for key in unlabelled:
+        groups.append(Group(", ".join(key) or "(no overrides)", key, by_key[key]))
+    return groups
+
+
+def _value(job: Job, split: str, level: str, metric: str) -> float | None:
+    try:
+        value = job.result["closed_loop"][split][level][metric]  # type: ignore[index]
+    except (KeyError, TypeError):
+        return None
+    if value is None:
+        return None
+    value = float(value)
+    return None if math.isnan(value) else value
+
+
+def measured_cell(jobs: Sequence[Job], column: tuple[str, str, str]) -> tuple[Cell, list[float]]:
+    values = [v for v in (_value(j, *column) for j in jobs) if v is not None]
+    n = len(values)
+    if n == 0:
+        return Cell(n=0), values
+    mean = sum(values) / n
+    std = math.sqrt(sum((v - mean) ** 2 for v in values) / (n - 1)) if n > 1 else math.nan
+    return Cell(mean=mean, std=std, n=n), values
+
+
+def table_specs(config: DictConfig | None, jobs: Sequence[Job]) -> list[dict]:
+    table_cfg = OmegaConf.to_container(config, resolve=False) if config is not None else {}
+    specs = table_cfg.get("tables") or [{}]
+    name = table_cfg.get("name") or "results"
+    found = {s for j in jobs if j.ok for s in j.result["closed_loop"]}  # type: ignore[index]
+    present = [s for s in REPORT_SPLITS if s in found] + sorted(found - set(REPORT_SPLITS))
+    out = []
+    for i, spec in enumerate(specs):
+        unknown = set(spec) - {"key", "title", "paper", "splits", "difficulties", "metrics", "improvement"}
+        if unknown:
+            raise ValueError(f"dynfly_table.tables[{i}]: unknown keys {sorted(unknown)}")
+        key = spec.get("key") or (name if len(specs) == 1 else f"{name}_{i}")
+        out.append(
+            {
+                "key": key,
+                "title": spec.get("title") or key,
+                "paper": spec.get("paper"),
+                "splits": list(spec.get("splits") or present),
+                "difficulties": list(spec.get("difficulties") or DIFFICULTIES),
+                "metrics": list(spec.get("metrics") or NAVIGATION_METRICS),
+                "improvement": spec.get("improvement"),
+            }
+        )
+    return out
+
+
+def build_table(spec: dict, groups: Sequence[Group], dataset: str) -> ResultTable:
+    """The measured block (one row per group) and, when ``spec['paper']`` names one, the published block."""
+    columns = [(s, d, m) for s in spec["splits"] for d in spec["difficulties"] for m in spec["metrics"]]
+    measured = Block(f"measured, {dataset}")
+    for group in groups:
+        measured.rows.append(Row(group.label, {c: measured_cell(group.jobs, c)[0] for c in columns}))
+    improvement = spec.get("improvement")
+    if improvement:
+        measured.rows.append(_improvement_row(measured, improvement, columns))
+    blocks = [measured]
+    if spec.get("paper"):
+        paper = paper_table(spec["paper"])
+        published = Block(PUBLISHED_SOURCE)
+        for row in paper.rows:
+            label = f"{row.label} ({row.group})" if row.group else row.label
+            cells = {}
+            for split, level, metric in columns:
+                value = row.values.get(level, {}).get(metric) if split == paper.split else None
+                cells[(split, level, metric)] = Cell(mean=math.nan if value is None else value, n=None)
+            published.rows.append(Row(label, cells, summary=row.label == "Improvement"))
+        blocks.append(published)
+    return ResultTable(spec["key"], spec["title"], columns, blocks).mark_best()
+
+
+def _improvement_row(block: Block, spec: dict, columns: list) -> Row:
+    rows = {r.label: r for r in block.rows}
+    of, over = spec.get("of"), spec.get("over")
+    if of not in rows or over not in rows:
+        raise ValueError(
+            f"dynfly_table improvement: rows {of!r} and {over!r} must both exist; rows: {list(rows)}"
+        )
+    cells = {}
+    for c in columns:
+        a, b = rows[of].cells[c], rows[over].cells[c]
+        n = min(a.n or 0, b.n or 0)
+        cells[c] = Cell(n=n) if a.empty or b.empty else Cell(mean=a.mean - b.mean, n=n)
+    return Row(spec.get("label", "Improvement"), cells, summary=True)
+
+
+def render_figure(spec: dict, groups: Sequence[Group], out_dir: Path, name: str) -> list[Path]:
+    from dynfly.metrics.figures import sensitivity_figure
+
+    x_key = str(spec["x"]).lstrip("+~")
+    split, level = spec.get("split", "test_unseen"), spec.get("difficulty", "full")
+    points: dict[str, dict[float, list[float]]] = {}
+    for metric in spec.get("metrics") or NAVIGATION_METRICS:
+        points[metric] = {}
+        for group in groups:
+            x = next((float(v) for k, v in map(split_override, group.overrides) if k == x_key), None)
+            values = measured_cell(group.jobs, (split, level, metric))[1]
+            if x is not None and values:
+                points[metric][x] = values
+    if not any(points.values()):
+        log.warning("figure %s: no finished job has %s/%s values for %s", name, split, level, x_key)
+        return []
+    return sensitivity_figure(
+        points,
+        x_label=x_key,
+        split=split,
+        difficulty=level,
+        path_stem=out_dir / name,
+        title=spec.get("title", ""),
+    )
