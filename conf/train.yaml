@@ -16,6 +16,8 @@ defaults:
   - scale: cpu
   - _self_
   - debug: null
+  # a debug setting's data-specific part (debug_data/<debug>_<data>.yaml, e.g. the tiny embedded world)
+  - optional debug_data: ${debug}_${data}
 
 task_name: train
 seed: 0

@@ -99,3 +99,13 @@ def test_unknown_head_lists_the_known_ones(tmp_path) -> None:
     assert "no_such_head" in message
     for known in ("mlp", "bspline", "spline_dit"):
         assert known in message
+
+
+@pytest.mark.parametrize("data", options("data"))
+def test_debug_fast_shrinks_only_the_embedded_world(data: str, tmp_path) -> None:
+    with composed([f"data={data}", "debug=fast"], output_dir=tmp_path) as cfg:
+        source = cfg.data.source
+        assert ("n_maps" in source) == (data == "embedded")
+        if data == "embedded":
+            assert source.n_maps == 3 and source.episodes.train == 6
+        assert cfg.data.max_train_samples == 96

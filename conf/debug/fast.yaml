@@ -1,5 +1,6 @@
 # @package _global_
 # Smoke setting: any experiment end to end (tiny data, a few steps, a tiny closed loop) in well under a minute.
+# The data option's own smoke settings come from debug_data/fast_<data option>.yaml when there is one.
 size:
   hidden_dim: 32
   depth: 1
@@ -13,13 +14,6 @@ trainer:
 callbacks:
   progress: null
 data:
-  source:
-    n_maps: 3
-    unseen_maps: 1
-    map_size: 200.0
-    path_length: [40.0, 160.0]
-    episodes: {train: 6, val: 2, test_seen: 3, unseen_map: 3, unseen_object: 3}
-    progress: false
   batch_size: 16
   max_train_samples: 96
   max_val_samples: 32
