@@ -10,8 +10,6 @@ import torch
 from omegaconf import DictConfig
 from torch import Tensor
 
-from dynfly.data import schema
-
 log = logging.getLogger(__name__)
 
 Policy = Callable[[dict[str, Tensor]], Tensor]
@@ -30,14 +28,9 @@ def module_policy(module, steps: int | None = None) -> Policy:
     return policy
 
 
-def expert_policy(batch: dict[str, Tensor]) -> Tensor:
-    """Flies the reference path: the expert waypoints the world attaches to every closed-loop batch."""
-    return batch[schema.WAYPOINTS]
-
-
 def run_closed_loop(
     source,
-    policy: Policy,
+    policy: Policy | None,
     eval_cfg: DictConfig,
     horizon: int,
     history: int,
@@ -45,6 +38,8 @@ def run_closed_loop(
     loggers: Sequence = (),
 ) -> dict:
     """Roll ``policy`` out on every split of ``eval_cfg.splits``; print and return the paper-shaped report.
+
+    ``policy=None`` flies the world's expert policy (the reference path: the tables' Human row).
 
     Returns ``{}`` when the source has no world (real data needs its own simulator).
     """
@@ -54,6 +49,8 @@ def run_closed_loop(
     if world is None:
         log.warning("data source %r has no closed-loop world; skipping the closed-loop test", source.name)
         return {}
+    if policy is None:
+        policy = world.expert_policy
     logs = []
     for split in eval_cfg.splits:
         episodes = source.episodes(split)

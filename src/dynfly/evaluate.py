@@ -30,7 +30,7 @@ def evaluate(cfg: DictConfig) -> dict[str, Any]:
     import lightning.pytorch as pl
 
     from dynfly.build import build_datamodule, build_module
-    from dynfly.closed_loop import expert_policy, module_policy, run_closed_loop
+    from dynfly.closed_loop import module_policy, run_closed_loop
     from dynfly.run_info import git_revision, write_metrics
     from dynfly.train import output_dir
 
@@ -42,7 +42,7 @@ def evaluate(cfg: DictConfig) -> dict[str, Any]:
     datamodule = build_datamodule(run_cfg)
     out = output_dir(cfg)
     pl.seed_everything(int(cfg.seed), workers=True)
-    policy = expert_policy if cfg.policy == "expert" else module_policy(module, cfg.eval.get("steps"))
+    policy = None if cfg.policy == "expert" else module_policy(module, cfg.eval.get("steps"))
     closed = run_closed_loop(
         datamodule.source, policy, cfg.eval, int(run_cfg.horizon), int(datamodule.history), out
     )

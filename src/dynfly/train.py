@@ -44,7 +44,7 @@ def train(cfg: DictConfig) -> dict[str, Any]:
     from hydra.utils import instantiate
 
     from dynfly.build import build_datamodule, build_module
-    from dynfly.closed_loop import expert_policy, module_policy, run_closed_loop
+    from dynfly.closed_loop import module_policy, run_closed_loop
     from dynfly.run_info import git_revision, hydra_choices, write_metrics
 
     if cfg.policy not in ("model", "expert"):
@@ -74,7 +74,7 @@ def train(cfg: DictConfig) -> dict[str, Any]:
     closed = {}
     if cfg.closed_loop and trainer.is_global_zero:
         pl.seed_everything(int(cfg.seed), workers=True)
-        policy = expert_policy if cfg.policy == "expert" else module_policy(module, cfg.eval.get("steps"))
+        policy = None if cfg.policy == "expert" else module_policy(module, cfg.eval.get("steps"))
         closed = run_closed_loop(
             datamodule.source, policy, cfg.eval, int(cfg.horizon), int(datamodule.history), out, loggers
         )

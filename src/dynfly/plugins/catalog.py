@@ -18,6 +18,7 @@ from dynfly.plugins.discovery import (
     Plugin,
     builtin_conf_dir,
     discover,
+    is_within,
     locate_module,
     scan_options,
 )
@@ -83,7 +84,7 @@ def module_collisions(discovery: Discovery) -> list[str]:
         if folder_plugin.import_root is None:
             continue
         location = locate_module(module)
-        if location is not None and not _is_within(location, folder_plugin.import_root):
+        if location is not None and not is_within(location, folder_plugin.import_root):
             messages.append(
                 f"{folder_plugin.describe()}: its module {module!r} is shadowed by {location} "
                 f"(plugin folders are appended to sys.path): rename the module"
@@ -140,11 +141,3 @@ def rows(discovery: Discovery | None = None, groups: tuple[str, ...] | None = MO
             )
         out.append(Row(option, target_of(option.file), note))
     return out
-
-
-def _is_within(path: Path, folder: Path) -> bool:
-    try:
-        path.resolve().relative_to(folder.resolve())
-    except ValueError:
-        return False
-    return True

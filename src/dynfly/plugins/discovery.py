@@ -286,3 +286,12 @@ def activate(plugins: Iterable[Plugin]) -> list[str]:
     if added:
         importlib.invalidate_caches()
     return added
+
+
+def is_within(path: Path, folder: Path) -> bool:
+    """``path`` lies inside ``folder`` (both resolved)."""
+    try:
+        path.resolve().relative_to(folder.resolve())
+    except ValueError:
+        return False
+    return True

@@ -11,11 +11,10 @@ import importlib
 import sysconfig
 import traceback
 from collections.abc import Callable
-from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from dynfly.plugins.catalog import option_file
-from dynfly.plugins.discovery import SOURCE_BUILTIN, Discovery, activate, discover, locate_module
+from dynfly.plugins.discovery import SOURCE_BUILTIN, Discovery, activate, discover, is_within, locate_module
 from dynfly.plugins.errors import PluginError
 
 if TYPE_CHECKING:
@@ -40,10 +39,10 @@ def origin_of(target: str, discovery: Discovery | None = None) -> str:
             continue
         discovery = discover() if discovery is None else discovery
         for plugin in discovery.plugins:
-            if _is_within(location, plugin.folder):
+            if is_within(location, plugin.folder):
                 return f"{plugin.describe()}, file {location}"
         dynfly_file = locate_module("dynfly")
-        if dynfly_file is not None and _is_within(location, dynfly_file.parent):
+        if dynfly_file is not None and is_within(location, dynfly_file.parent):
             return SOURCE_BUILTIN
         return f"module {module!r}, file {location}"
     return f"module {parts[0]!r} (not on the import path)"
@@ -291,11 +290,3 @@ def _describe(exc: BaseException) -> str:
     if frame is not None:
         text += f" (at {frame.filename}, line {frame.lineno})"
     return text
-
-
-def _is_within(path: Path, folder: Path) -> bool:
-    try:
-        path.resolve().relative_to(folder.resolve())
-    except ValueError:
-        return False
-    return True
