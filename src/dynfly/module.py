@@ -73,8 +73,9 @@ class MotionModule(pl.LightningModule):
                     f"step {self.global_step}: batch field {key!r} has NaN/Inf in sample {i} of the batch{where}"
                 )
 
-    def _losses(self, batch: dict[str, Tensor]) -> dict[str, Tensor]:
-        intent = self.front_end(batch)
+    def _losses(self, batch: dict[str, Tensor], intent: Intent | None = None) -> dict[str, Tensor]:
+        """Named loss terms of the batch; ``intent``: the front-end's output when the caller already has it."""
+        intent = self.front_end(batch) if intent is None else intent
         front_terms = {f"front_end/{k}": v for k, v in self.front_end.loss(intent, batch).items()}
         head_intent = intent.detached_target() if self.detach_target else intent
         terms = dict(self.head.loss(head_intent, batch[schema.WAYPOINTS]))
@@ -104,10 +105,11 @@ class MotionModule(pl.LightningModule):
 
     def validation_step(self, batch: dict[str, Tensor], batch_idx: int) -> None:
         size = batch[schema.TARGET].shape[0]
+        intent = self.front_end(batch)
         if self.head.trainable:
-            terms = self._losses(batch)
+            terms = self._losses(batch, intent)
             self.log_dict({f"val/{k}": v for k, v in terms.items()}, batch_size=size)
-        pred = self.plan(batch)
+        pred = self.head.generate(intent, steps=self.eval_steps)
         self.val_error.update(pred, batch[schema.WAYPOINTS])
         self.val_quality.update(pred)
 
