@@ -11,7 +11,7 @@ import torch
 from dynfly.metrics import dtw as dtw_module
 from dynfly.metrics.dtw import dtw, dtw_batch, dtw_ragged
 
-BACKENDS = [b for b in dtw_module.BACKENDS if b != "numba" or dtw_module._numba is not None]
+BACKENDS = list(dtw_module.BACKENDS)
 
 
 def brute_force_dtw(a: np.ndarray, b: np.ndarray) -> float:
@@ -105,10 +105,7 @@ def test_bad_input_is_named() -> None:
         dtw(np.zeros((2, 3)), np.zeros((2, 3)), backend="cuda")
 
 
-def test_numpy_fallback_without_numba(monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setattr(dtw_module, "_numba", None)
+def test_numpy_default_backend(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setattr(dtw_module, "DEFAULT_BACKEND", "numpy")
     a, b = np.zeros((3, 3)), np.ones((2, 3))
     assert dtw(a, b) == pytest.approx(brute_force_dtw(a, b))
-    with pytest.raises(ValueError, match="numba is not installed"):
-        dtw(a, b, backend="numba")

@@ -8,7 +8,7 @@ distances that ``dtaidistance`` and ``tslearn`` return. The recursion is the exa
 
 Two interchangeable backends compute it:
 
-- ``numba``: a compiled row-by-row kernel (cached on disk after the first call), used when numba imports;
+- ``numba``: a compiled row-by-row kernel (cached on disk after the first call), the default;
 - ``numpy``: an anti-diagonal wavefront vectorised over the diagonal and over the batch.
 
 Shapes: a path is ``[N, D]`` (D = 3 for NED positions in metres); a batch is ``[B, N, D]`` with optional lengths
@@ -21,13 +21,10 @@ from typing import Any
 
 import numpy as np
 
-try:  # numba makes the kernel ~100x faster than the numpy wavefront; the wavefront keeps dynfly working without it
-    import numba as _numba
-except ImportError:  # pragma: no cover - exercised only where numba is absent
-    _numba = None
+from dynfly.compiled import njit_cached
 
 BACKENDS: tuple[str, ...] = ("numba", "numpy")
-DEFAULT_BACKEND: str = "numba" if _numba is not None else "numpy"
+DEFAULT_BACKEND: str = "numba"
 
 
 def _as_array(x: Any, name: str) -> np.ndarray:
@@ -44,70 +41,58 @@ def _check_backend(backend: str | None) -> str:
     backend = DEFAULT_BACKEND if backend is None else backend
     if backend not in BACKENDS:
         raise ValueError(f"dtw backend must be one of {BACKENDS}, got {backend!r}")
-    if backend == "numba" and _numba is None:
-        raise ValueError("dtw backend 'numba' requested but numba is not installed; use backend='numpy'")
     return backend
 
 
 # ----------------------------------------------------------------------------------------------- numba backend
-if _numba is not None:
+# finite-math flags without "nnan"/"ninf": the table relies on inf borders
+_FAST = {"nsz", "arcp", "contract", "afn", "reassoc"}
 
-    def _jit(fastmath: object = False):
-        """``numba.njit`` cached on disk; without a writable cache location, compiled per process instead."""
 
-        def wrap(fn):
-            try:
-                return _numba.njit(cache=True, nogil=True, fastmath=fastmath)(fn)
-            except RuntimeError:  # numba finds no writable cache directory
-                return _numba.njit(cache=False, nogil=True, fastmath=fastmath)(fn)
-
-        return wrap
-
-    # finite-math flags without "nnan"/"ninf": the table relies on inf borders
-    _FAST = {"nsz", "arcp", "contract", "afn", "reassoc"}
-
-    @_jit(fastmath=_FAST)
-    def _dtw_core_numba(a, b, n, m, prev, cur, cost):  # pragma: no cover - compiled
-        """D[n, m] for a[:n] vs b[:m]; ``prev``, ``cur`` [>= m+1] and ``cost`` [>= m] are scratch rows."""
-        dim = a.shape[1]
-        prev[0] = 0.0
-        for j in range(1, m + 1):
-            prev[j] = np.inf
-        for i in range(n):
-            # distances of a[i] to every b[j]: no loop-carried dependency, so this loop vectorises
-            if dim == 3:
-                x, y, z = a[i, 0], a[i, 1], a[i, 2]
-                for j in range(m):
-                    dx, dy, dz = x - b[j, 0], y - b[j, 1], z - b[j, 2]
-                    cost[j] = np.sqrt(dx * dx + dy * dy + dz * dz)
-            else:
-                for j in range(m):
-                    s = 0.0
-                    for k in range(dim):
-                        d = a[i, k] - b[j, k]
-                        s += d * d
-                    cost[j] = np.sqrt(s)
-            cur[0] = np.inf
-            left = np.inf
+@njit_cached(fastmath=_FAST)
+def _dtw_core_numba(a, b, n, m, prev, cur, cost):  # pragma: no cover - compiled
+    """D[n, m] for a[:n] vs b[:m]; ``prev``, ``cur`` [>= m+1] and ``cost`` [>= m] are scratch rows."""
+    dim = a.shape[1]
+    prev[0] = 0.0
+    for j in range(1, m + 1):
+        prev[j] = np.inf
+    for i in range(n):
+        # distances of a[i] to every b[j]: no loop-carried dependency, so this loop vectorises
+        if dim == 3:
+            x, y, z = a[i, 0], a[i, 1], a[i, 2]
             for j in range(m):
-                left = cost[j] + min(min(prev[j], prev[j + 1]), left)
-                cur[j + 1] = left
-            prev, cur = cur, prev
-        return prev[m]
+                dx, dy, dz = x - b[j, 0], y - b[j, 1], z - b[j, 2]
+                cost[j] = np.sqrt(dx * dx + dy * dy + dz * dz)
+        else:
+            for j in range(m):
+                s = 0.0
+                for k in range(dim):
+                    d = a[i, k] - b[j, k]
+                    s += d * d
+                cost[j] = np.sqrt(s)
+        cur[0] = np.inf
+        left = np.inf
+        for j in range(m):
+            left = cost[j] + min(min(prev[j], prev[j + 1]), left)
+            cur[j + 1] = left
+        prev, cur = cur, prev
+    return prev[m]
 
-    @_jit()
-    def _dtw_pair_numba(a, b):  # pragma: no cover - compiled
-        m = b.shape[0]
-        return _dtw_core_numba(a, b, a.shape[0], m, np.empty(m + 1), np.empty(m + 1), np.empty(m))
 
-    @_jit()
-    def _dtw_batch_numba(a, b, len_a, len_b):  # pragma: no cover - compiled
-        m = b.shape[1]
-        prev, cur, cost = np.empty(m + 1), np.empty(m + 1), np.empty(m)
-        out = np.empty(a.shape[0])
-        for p in range(a.shape[0]):
-            out[p] = _dtw_core_numba(a[p], b[p], len_a[p], len_b[p], prev, cur, cost)
-        return out
+@njit_cached()
+def _dtw_pair_numba(a, b):  # pragma: no cover - compiled
+    m = b.shape[0]
+    return _dtw_core_numba(a, b, a.shape[0], m, np.empty(m + 1), np.empty(m + 1), np.empty(m))
+
+
+@njit_cached()
+def _dtw_batch_numba(a, b, len_a, len_b):  # pragma: no cover - compiled
+    m = b.shape[1]
+    prev, cur, cost = np.empty(m + 1), np.empty(m + 1), np.empty(m)
+    out = np.empty(a.shape[0])
+    for p in range(a.shape[0]):
+        out[p] = _dtw_core_numba(a[p], b[p], len_a[p], len_b[p], prev, cur, cost)
+    return out
 
 
 # ----------------------------------------------------------------------------------------------- numpy backend

@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from dynfly.geometry import quat_to_matrix
-from dynfly.sim.raycast import as_tensor, cull_sphere, first_hits, single_thread
+from dynfly.sim.raycast import cull_sphere, first_hits
 
 _TOP_INSET = 0.1  # metres under the top face for the second sample point
 
@@ -56,11 +56,10 @@ def target_visible(
     visible = np.zeros(candidate.shape, bool)
     rows, cols = np.nonzero(candidate)
     if len(rows):
-        origins = as_tensor(positions[rows])
-        dirs = as_tensor(rel[rows, cols])[:, None, :]
-        boxes_t = as_tensor(boxes)
-        with single_thread():
-            cand = cull_sphere(origins, as_tensor(dist[rows, cols]) + 1e-3, boxes_t)
-            _, hit = first_hits(origins, dirs, boxes_t, cand, t_max=1.0 + 1e-6, ground=0.0)
-        visible[rows, cols] = hit[:, 0].numpy() == target_index[rows]
+        origins = positions[rows].astype(np.float32)
+        candidates = cull_sphere(origins, dist[rows, cols] + 1e-3, boxes)
+        _, hit = first_hits(
+            origins, rel[rows, cols][:, None, :], boxes, candidates, t_max=1.0 + 1e-6, ground=0.0
+        )
+        visible[rows, cols] = hit[:, 0] == target_index[rows]
     return visible.any(axis=1)

@@ -1,50 +1,26 @@
-"""Vectorised ray / segment tests against axis-aligned boxes and the ground plane ``z = 0`` (NED, z down).
+"""Ray / segment tests against axis-aligned boxes and the ground plane ``z = 0`` (NED, z down), compiled.
 
 Boxes are ``[M, 6]`` ``[xmin, ymin, zmin, xmax, ymax, zmax]`` (world, metres). Every test works on a batch of
-origins, each with its own list of candidate boxes (``[C, K]`` indices into the boxes, ``-1`` padding) so that far
-boxes are culled before the ``[C, R, K]`` slab test. Hit indices: a box row ``>= 0``, :data:`GROUND`, or :data:`MISS`.
+origins, each with its own candidate boxes (a bool mask ``[C, M]``) so that far boxes are culled before the slab
+tests; the slab tests run in one compiled kernel over all origins and rays, in float32 with the operation order of
+the textbook slab test (no fused or reassociated arithmetic, so results do not depend on the machine's SIMD width).
+Hit indices: a box row ``>= 0``, :data:`GROUND`, or :data:`MISS`.
 """
 
 from __future__ import annotations
 
-import contextlib
-from collections.abc import Iterator
-
 import numpy as np
 import torch
+
+from dynfly.compiled import njit_cached
 
 MISS = -1
 GROUND = -2
 _EPS = 1e-9
-_CHUNK_ELEMENTS = 1 << 16  # C * R * K slab tests per chunk: float32 temporaries of 256 KB stay in cache
-
-
-@contextlib.contextmanager
-def single_thread() -> Iterator[None]:
-    """Runs torch ops on one intra-op thread, restoring the setting after: the slab tests are chains of
-    memory-bound element-wise kernels that gain little from threads and lose several-fold on shared cores."""
-    before = torch.get_num_threads()
-    if before == 1:
-        yield
-        return
-    torch.set_num_threads(1)
-    try:
-        yield
-    finally:
-        torch.set_num_threads(before)
 
 
 def as_tensor(x: np.ndarray | torch.Tensor, dtype: torch.dtype = torch.float32) -> torch.Tensor:
     return x.to(dtype) if isinstance(x, torch.Tensor) else torch.as_tensor(np.asarray(x), dtype=dtype)
-
-
-def pack_candidates(mask: torch.Tensor) -> torch.Tensor:
-    """Bool ``[C, M]`` (box m is a candidate of origin c) -> ``[C, K]`` int64 box indices, ``-1`` padded, K = max count."""
-    if mask.shape[1] == 0:
-        return torch.full((mask.shape[0], 0), -1, dtype=torch.int64)
-    k = int(mask.sum(1).max()) if mask.numel() else 0
-    order = torch.sort(mask.to(torch.int8), dim=1, descending=True, stable=True).indices[:, :k]
-    return torch.where(torch.gather(mask, 1, order), order, torch.full_like(order, -1))
 
 
 def box_distance(points: torch.Tensor, boxes: torch.Tensor) -> torch.Tensor:
@@ -55,86 +31,142 @@ def box_distance(points: torch.Tensor, boxes: torch.Tensor) -> torch.Tensor:
     return gap.norm(dim=-1)
 
 
-def cull_sphere(points: torch.Tensor, radius: torch.Tensor | float, boxes: torch.Tensor) -> torch.Tensor:
-    """Candidates ``[C, K]``: the boxes within ``radius`` (scalar or ``[C]``) of each point ``[C, 3]``."""
-    radius = torch.as_tensor(radius, dtype=points.dtype)
-    if radius.ndim == 1:
-        radius = radius[:, None]
-    return pack_candidates(box_distance(points, boxes) <= radius)
+def cull_sphere(points: np.ndarray, radius: np.ndarray | float, boxes: np.ndarray) -> np.ndarray:
+    """Bool ``[C, M]``: the boxes within ``radius`` (scalar or ``[C]``) of each point ``[C, 3]`` (float32)."""
+    p = np.asarray(points, np.float32)[:, None, :]
+    b = np.asarray(boxes, np.float32)[None]
+    gap = np.maximum(np.maximum(b[..., :3] - p, p - b[..., 3:]), np.float32(0.0))
+    radius = np.asarray(radius, np.float32)
+    return np.einsum("cmk,cmk->cm", gap, gap) <= (radius[:, None] if radius.ndim == 1 else radius) ** 2
 
 
-def _slab_chunk(origins, dirs, boxes, candidates, t_max, ground):
-    c, r, _ = dirs.shape
-    safe = torch.where(dirs.abs() < _EPS, torch.full_like(dirs, _EPS), dirs)
-    inv = 1.0 / safe  # [C, R, 3]
-    t_best = torch.full((c, r), float("inf"), dtype=dirs.dtype)
-    idx_best = torch.full((c, r), MISS, dtype=torch.int64)
-    if candidates.shape[1] > 0:
-        valid = candidates >= 0  # [C, K]
-        sel = boxes[candidates.clamp(min=0)]  # [C, K, 6]
-        lo = sel[..., :3] - origins[:, None, :]  # [C, K, 3], origin-relative
-        hi = sel[..., 3:] - origins[:, None, :]
-        t_near = t_far = None
-        for axis in range(3):  # per-axis slabs on [C, R, K] (cheaper than reducing a trailing dim of 3)
-            inv_a = inv[:, :, axis, None]
-            t1, t2 = lo[:, None, :, axis] * inv_a, hi[:, None, :, axis] * inv_a
-            near, far = torch.minimum(t1, t2), torch.maximum(t1, t2)
-            t_near = near if t_near is None else torch.maximum(t_near, near, out=t_near)
-            t_far = far if t_far is None else torch.minimum(t_far, far, out=t_far)
-        t_near = t_near.clamp_(min=0.0)
-        miss = (t_far < t_near) | ~valid[:, None, :]
-        t_best, k_best = t_near.masked_fill_(miss, float("inf")).min(-1)
-        idx_best = torch.where(torch.isfinite(t_best), torch.gather(candidates, 1, k_best), idx_best)
-    if ground is not None:
-        dz = dirs[..., 2]
-        t_g = (ground - origins[:, 2:3]) / torch.where(dz > _EPS, dz, torch.ones_like(dz))
-        t_g = torch.where(dz > _EPS, t_g.clamp(min=0.0), torch.full_like(t_g, float("inf")))
-        t_g = torch.where(
-            origins[:, 2:3] >= ground, torch.zeros_like(t_g), t_g
-        )  # starts at / below the ground
-        closer = t_g < t_best
-        t_best = torch.where(closer, t_g, t_best)
-        idx_best = torch.where(closer, torch.full_like(idx_best, GROUND), idx_best)
-    beyond = t_best > t_max
-    t_best = torch.where(beyond, torch.full_like(t_best, float("inf")), t_best)
-    idx_best = torch.where(beyond, torch.full_like(idx_best, MISS), idx_best)
-    return t_best, idx_best
+@njit_cached()
+def gather_candidates(boxes, candidates, ox, oy, oz, rel, members):  # pragma: no cover - compiled
+    """Writes the bounds of the boxes flagged in ``candidates [M]``, relative to the origin, into ``rel [M, 6]``
+    and their rows into ``members [M]``; returns how many."""
+    k = 0
+    for m in range(boxes.shape[0]):
+        if candidates[m]:
+            rel[k, 0], rel[k, 1], rel[k, 2] = boxes[m, 0] - ox, boxes[m, 1] - oy, boxes[m, 2] - oz
+            rel[k, 3], rel[k, 4], rel[k, 5] = boxes[m, 3] - ox, boxes[m, 4] - oy, boxes[m, 5] - oz
+            members[k] = m
+            k += 1
+    return k
+
+
+@njit_cached()
+def cast_rays(
+    oz, dirs, rel, members, k, t_max, ground, use_ground, inv, best, slot, t_out, idx_out
+):  # pragma: no cover - compiled
+    """First hits of the rays ``dirs [3, R]`` (float32, world, structure of arrays) from one origin (height
+    ``oz``) among the ``k`` candidate boxes of :func:`gather_candidates`; fills ``t_out [R]`` / ``idx_out [R]``.
+    ``inv [3, R]``, ``best [R]`` float32 and ``slot [R]`` int32 are scratch."""
+    n_rays = dirs.shape[1]
+    eps, zero, one = np.float32(_EPS), np.float32(0.0), np.float32(1.0)
+    inf = np.float32(np.inf)
+    for a in range(3):
+        for r in range(n_rays):
+            d = dirs[a, r]
+            inv[a, r] = one / (eps if abs(d) < eps else d)
+    for r in range(n_rays):
+        best[r] = inf
+        slot[r] = -1
+    inv_x, inv_y, inv_z = inv[0], inv[1], inv[2]
+    for j in range(k):
+        lx, ly, lz, hx, hy, hz = rel[j, 0], rel[j, 1], rel[j, 2], rel[j, 3], rel[j, 4], rel[j, 5]
+        jj = np.int32(j)
+        for r in range(n_rays):  # no loop-carried dependency: vectorised over rays
+            t1, t2 = lx * inv_x[r], hx * inv_x[r]
+            near, far = min(t1, t2), max(t1, t2)
+            t1, t2 = ly * inv_y[r], hy * inv_y[r]
+            near, far = max(near, min(t1, t2)), min(far, max(t1, t2))
+            t1, t2 = lz * inv_z[r], hz * inv_z[r]
+            near, far = max(near, min(t1, t2)), min(far, max(t1, t2))
+            near = max(near, zero)
+            closer = (far >= near) & (near < best[r])
+            best[r] = near if closer else best[r]
+            slot[r] = jj if closer else slot[r]
+    ground32, t_max32 = np.float32(ground), np.float32(t_max)
+    for r in range(n_rays):
+        t = best[r]
+        idx = MISS if slot[r] < 0 else members[slot[r]]
+        if use_ground:
+            dz = dirs[2, r]
+            if oz >= ground32:
+                t_g = zero  # starts at / below the ground
+            elif dz > eps:
+                t_g = max((ground32 - oz) / dz, zero)
+            else:
+                t_g = inf
+            if t_g < t:
+                t, idx = t_g, GROUND
+        if t > t_max32:
+            t, idx = inf, MISS
+        t_out[r], idx_out[r] = t, idx
+
+
+@njit_cached()
+def _first_hits_kernel(
+    origins, dirs, boxes, candidates, t_max, ground, use_ground, t_out, idx_out
+):  # pragma: no cover - compiled
+    """Fills ``t_out`` / ``idx_out [C, R]``; ``dirs [C, 3, R]`` float32, the rest as in :func:`first_hits`."""
+    n_rays = dirs.shape[2]
+    rel = np.empty((boxes.shape[0], 6), np.float32)
+    members = np.empty(boxes.shape[0], np.int64)
+    inv, best, slot = (
+        np.empty((3, n_rays), np.float32),
+        np.empty(n_rays, np.float32),
+        np.empty(n_rays, np.int32),
+    )
+    for c in range(dirs.shape[0]):
+        ox, oy, oz = origins[c, 0], origins[c, 1], origins[c, 2]
+        k = gather_candidates(boxes, candidates[c], ox, oy, oz, rel, members)
+        cast_rays(
+            oz, dirs[c], rel, members, k, t_max, ground, use_ground, inv, best, slot, t_out[c], idx_out[c]
+        )
 
 
 def first_hits(
-    origins: torch.Tensor,
-    dirs: torch.Tensor,
-    boxes: torch.Tensor,
-    candidates: torch.Tensor,
+    origins: np.ndarray,
+    dirs: np.ndarray,
+    boxes: np.ndarray,
+    candidates: np.ndarray,
     t_max: float = float("inf"),
     ground: float | None = 0.0,
-) -> tuple[torch.Tensor, torch.Tensor]:
+) -> tuple[np.ndarray, np.ndarray]:
     """First intersection along each ray ``origin + t * dir``, ``t >= 0``.
 
     origins ``[C, 3]``, dirs ``[C, R, 3]`` (any length: t is in units of the direction vector), boxes ``[M, 6]``,
-    candidates ``[C, K]``; ``ground``: the plane ``z = ground`` also stops rays (None: no ground).
-    Returns ``t [C, R]`` (inf where nothing is hit within ``t_max``) and ``index [C, R]`` (box row, GROUND, MISS).
-    A ray starting inside a box hits it at ``t = 0``.
+    candidates bool ``[C, M]`` (the boxes each origin's rays are tested against); ``ground``: the plane
+    ``z = ground`` also stops rays (None: no ground). Returns ``t [C, R]`` float32 (inf where nothing is hit within
+    ``t_max``) and ``index [C, R]`` int64 (box row, GROUND, MISS). A ray starting inside a box hits it at ``t = 0``.
     """
-    c, r, _ = dirs.shape
-    t_out = torch.empty((c, r), dtype=dirs.dtype)
-    idx_out = torch.empty((c, r), dtype=torch.int64)
-    counts = (candidates >= 0).sum(1)
-    order = torch.argsort(counts, descending=True)  # chunks of similar candidate counts pad little
-    s = 0
-    while s < c:
-        k = max(1, int(counts[order[s]]))
-        rows = order[s : s + max(1, _CHUNK_ELEMENTS // (r * k))]
-        t, i = _slab_chunk(origins[rows], dirs[rows], boxes, candidates[rows, :k], t_max, ground)
-        t_out[rows], idx_out[rows] = t, i
-        s += len(rows)
-    return t_out, idx_out
+    origins = np.ascontiguousarray(origins, np.float32)
+    dirs = np.ascontiguousarray(np.swapaxes(np.asarray(dirs, np.float32), 1, 2))  # [C, 3, R]
+    boxes = np.ascontiguousarray(np.asarray(boxes, np.float32).reshape(-1, 6))
+    candidates = np.ascontiguousarray(candidates, np.bool_)
+    if candidates.shape != (len(origins), len(boxes)):
+        raise ValueError(f"first_hits: candidates {candidates.shape}, expected {(len(origins), len(boxes))}")
+    t = np.empty((dirs.shape[0], dirs.shape[2]), np.float32)
+    idx = np.empty(t.shape, np.int64)
+    _first_hits_kernel(
+        origins,
+        dirs,
+        boxes,
+        candidates,
+        float(t_max),
+        0.0 if ground is None else float(ground),
+        ground is not None,
+        t,
+        idx,
+    )
+    return t, idx
 
 
 def segment_collisions(
-    starts: np.ndarray | torch.Tensor,
-    ends: np.ndarray | torch.Tensor,
-    boxes: np.ndarray | torch.Tensor,
+    starts: np.ndarray,
+    ends: np.ndarray,
+    boxes: np.ndarray,
     radius: float = 0.0,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Where each straight segment ``start -> end`` (``[N, 3]`` world) first comes within ``radius`` of a box or
@@ -143,16 +175,14 @@ def segment_collisions(
     Returns ``fraction [N]`` float64 in ``[0, 1]`` along the segment (inf: no collision) and ``index [N]``
     (box row, GROUND, MISS).
     """
-    a, b = as_tensor(starts), as_tensor(ends)
-    boxes_t = as_tensor(boxes)
+    a, b = np.asarray(starts, np.float32), np.asarray(ends, np.float32)
     if len(a) == 0:
         return np.zeros(0), np.zeros(0, np.int64)
-    with single_thread():
-        grown = boxes_t + torch.tensor(
-            [-radius, -radius, -radius, radius, radius, radius], dtype=boxes_t.dtype
-        )
-        d = b - a
-        mid = 0.5 * (a + b)
-        cand = cull_sphere(mid, 0.5 * d.norm(dim=-1) + 1e-3, grown)
-        t, idx = first_hits(a, d[:, None, :], grown, cand, t_max=1.0, ground=-radius)
-    return t[:, 0].double().numpy(), idx[:, 0].numpy()
+    grown = np.asarray(boxes, np.float32).reshape(-1, 6) + np.float32(radius) * np.array(
+        [-1, -1, -1, 1, 1, 1], np.float32
+    )
+    d = b - a
+    mid = np.float32(0.5) * (a + b)
+    candidates = cull_sphere(mid, np.float32(0.5) * np.linalg.norm(d, axis=-1) + np.float32(1e-3), grown)
+    t, idx = first_hits(a, d[:, None, :], grown, candidates, t_max=1.0, ground=-radius)
+    return t[:, 0].astype(np.float64), idx[:, 0]

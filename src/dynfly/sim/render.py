@@ -23,9 +23,15 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
+from dynfly.compiled import njit_cached
 from dynfly.data import schema
 from dynfly.geometry import quat_to_matrix
-from dynfly.sim.raycast import GROUND, MISS, as_tensor, first_hits, pack_candidates, single_thread
+from dynfly.sim.raycast import GROUND, MISS, cast_rays, gather_candidates
+
+SEMANTIC_GROUND, SEMANTIC_NONE = (
+    schema.SEMANTIC_GROUND,
+    schema.SEMANTIC_NONE,
+)  # module globals: compile-time constants
 
 #: camera axes (forward, right, down) in the body frame, in :data:`schema.VIEWS` order.
 VIEW_AXES: dict[str, tuple[tuple[float, float, float], ...]] = {
@@ -35,7 +41,6 @@ VIEW_AXES: dict[str, tuple[tuple[float, float, float], ...]] = {
     "right": ((0, 1, 0), (-1, 0, 0), (0, 0, 1)),
     "down": ((0, 0, 1), (0, 1, 0), (-1, 0, 0)),
 }
-_POSES_PER_CHUNK = 256
 
 
 def view_axes() -> torch.Tensor:
@@ -56,23 +61,82 @@ def camera_rays(height: int, width: int | None = None) -> tuple[torch.Tensor, to
     return dirs, (1.0 / norm[:, 0]).expand(len(schema.VIEWS), -1).contiguous()
 
 
-def frustum_candidates(
-    origins: torch.Tensor, axes_world: torch.Tensor, boxes: torch.Tensor, far: float
-) -> torch.Tensor:
-    """Candidates ``[C, K]`` of each camera (origin ``[C, 3]``, world axes ``[C, 3, 3]``): boxes whose bounding
-    sphere meets the FOV-90 frustum closer than ``far`` along the axis (conservative)."""
-    centre = 0.5 * (boxes[:, :3] + boxes[:, 3:])
-    radius = 0.5 * (boxes[:, 3:] - boxes[:, :3]).norm(dim=-1)
-    rel = centre[None] - origins[:, None]  # [C, M, 3]
-    proj = torch.einsum("cmj,caj->cma", rel, axes_world)  # (forward, right, down) coordinates
-    fwd, side = proj[..., 0], proj[..., 1:]
-    slack = radius[None] * 2**0.5  # plane normals (f +- r)/sqrt2: distance*sqrt2 >= -r*sqrt2
-    inside = (
-        ((fwd + slack)[..., None] >= side.abs()).all(-1)
-        & (fwd >= -radius[None])
-        & (fwd - radius[None] <= far)
+@njit_cached()
+def in_frustum(rel_centre, radius, axes, far, out):  # pragma: no cover - compiled
+    """Bool ``out [M]``: boxes whose bounding sphere (centre relative to the camera ``[M, 3]``, ``radius [M]``)
+    meets the camera's FOV-90 frustum closer than ``far`` along its axis (conservative). ``axes [3, 3]``: rows
+    forward, right, down (world). The side planes have normals ``(f +- s) / sqrt2``."""
+    sqrt2 = np.float32(2**0.5)
+    for m in range(rel_centre.shape[0]):
+        x, y, z = rel_centre[m, 0], rel_centre[m, 1], rel_centre[m, 2]
+        fwd = x * axes[0, 0] + y * axes[0, 1] + z * axes[0, 2]
+        right = x * axes[1, 0] + y * axes[1, 1] + z * axes[1, 2]
+        down = x * axes[2, 0] + y * axes[2, 1] + z * axes[2, 2]
+        reach = fwd + radius[m] * sqrt2
+        out[m] = (reach >= abs(right)) & (reach >= abs(down)) & (fwd >= -radius[m]) & (fwd - radius[m] <= far)
+
+
+@njit_cached()
+def _render_kernel(
+    positions, rotations, view_axes, view_dirs, planar, boxes, classes, far, depth, semantic, hit
+):  # pragma: no cover - compiled
+    """Fills ``depth [P, V, R]`` (planar metres, ``far`` where nothing is closer), ``semantic [P, V, R]`` uint8
+    and ``hit [P, V, R]`` (box row, GROUND, MISS) of the poses ``positions [P, 3]`` / ``rotations [P, 3, 3]``
+    (body -> world) among ``boxes [M, 6]`` of classes ``classes [M]``; ``view_axes [V, 3, 3]`` and ``view_dirs
+    [V, 3, R]`` in the body frame, ``planar [V, R]`` the rays' cosines to their camera axis; ground at z = 0."""
+    n_boxes, n_rays = boxes.shape[0], view_dirs.shape[2]
+    centre = np.empty((n_boxes, 3), np.float32)
+    radius = np.empty(n_boxes, np.float32)
+    for m in range(n_boxes):
+        dx, dy, dz = boxes[m, 3] - boxes[m, 0], boxes[m, 4] - boxes[m, 1], boxes[m, 5] - boxes[m, 2]
+        radius[m] = np.float32(0.5) * np.sqrt(dx * dx + dy * dy + dz * dz)
+        for a in range(3):
+            centre[m, a] = np.float32(0.5) * (boxes[m, a] + boxes[m, a + 3])
+    rel_centre = np.empty((n_boxes, 3), np.float32)
+    candidates = np.empty(n_boxes, np.bool_)
+    rel, members = np.empty((n_boxes, 6), np.float32), np.empty(n_boxes, np.int64)
+    axes, dirs = np.empty((3, 3), np.float32), np.empty((3, n_rays), np.float32)
+    inv, best, slot = (
+        np.empty((3, n_rays), np.float32),
+        np.empty(n_rays, np.float32),
+        np.empty(n_rays, np.int32),
     )
-    return pack_candidates(inside)
+    t, idx = np.empty(n_rays, np.float32), np.empty(n_rays, np.int64)
+    far32 = np.float32(far)
+    for p in range(positions.shape[0]):
+        ox, oy, oz = positions[p, 0], positions[p, 1], positions[p, 2]
+        rot = rotations[p]
+        for m in range(n_boxes):
+            for a in range(3):
+                rel_centre[m, a] = centre[m, a] - positions[p, a]
+        for v in range(view_axes.shape[0]):
+            for a in range(3):  # world axes of the view: axes[a, j] = sum_b view_axes[v, a, b] * rot[j, b]
+                for j in range(3):
+                    axes[a, j] = (
+                        view_axes[v, a, 0] * rot[j, 0]
+                        + view_axes[v, a, 1] * rot[j, 1]
+                        + view_axes[v, a, 2] * rot[j, 2]
+                    )
+            for j in range(3):
+                for r in range(n_rays):
+                    dirs[j, r] = (
+                        view_dirs[v, 0, r] * rot[j, 0]
+                        + view_dirs[v, 1, r] * rot[j, 1]
+                        + view_dirs[v, 2, r] * rot[j, 2]
+                    )
+            in_frustum(rel_centre, radius, axes, far32, candidates)
+            k = gather_candidates(boxes, candidates, ox, oy, oz, rel, members)
+            cast_rays(oz, dirs, rel, members, k, np.inf, 0.0, True, inv, best, slot, t, idx)
+            for r in range(n_rays):
+                z = t[r] * planar[v, r]
+                if z <= far32:
+                    depth[p, v, r], hit[p, v, r] = z, idx[r]
+                    if idx[r] >= 0:
+                        semantic[p, v, r] = classes[idx[r]]
+                    else:
+                        semantic[p, v, r] = SEMANTIC_GROUND if idx[r] == GROUND else 0
+                else:
+                    depth[p, v, r], semantic[p, v, r], hit[p, v, r] = far32, SEMANTIC_NONE, MISS
 
 
 @dataclass
@@ -104,8 +168,9 @@ class Renderer:
         if resolution < 1:
             raise ValueError(f"render resolution must be >= 1, got {resolution}")
         self.resolution, self.far = resolution, far
-        self.dirs, self.planar = camera_rays(resolution)
-        self.axes = view_axes()
+        dirs, planar = camera_rays(resolution)
+        self.dirs = np.ascontiguousarray(dirs.numpy().transpose(0, 2, 1))  # [V, 3, R] body frame
+        self.planar, self.axes = planar.numpy(), view_axes().numpy()
 
     @property
     def rays_per_pose(self) -> int:
@@ -116,39 +181,24 @@ class Renderer:
     ) -> Views:
         """Views of the poses ``positions [P, 3]`` / ``quats [P, 4]`` (world) among ``boxes [M, 6]`` whose classes
         are ``semantic [M]``."""
-        with single_thread():
-            return self._render(positions, quats, boxes, semantic)
-
-    def _render(
-        self, positions: np.ndarray, quats: np.ndarray, boxes: np.ndarray, semantic: np.ndarray
-    ) -> Views:
-        p_count, v_count, res = len(positions), len(schema.VIEWS), self.resolution
-        depth = np.empty((p_count, v_count, res, res), np.float32)
-        sem = np.empty((p_count, v_count, res, res), np.uint8)
-        hit = np.empty((p_count, v_count, res, res), np.int64)
-        boxes_t = as_tensor(boxes)
-        classes = torch.as_tensor(np.asarray(semantic, np.int64))
-        for s in range(0, p_count, _POSES_PER_CHUNK):
-            pos = as_tensor(positions[s : s + _POSES_PER_CHUNK])
-            rot = as_tensor(
-                quat_to_matrix(np.asarray(quats[s : s + _POSES_PER_CHUNK], np.float64))
-            )  # [P, 3, 3]
-            n = len(pos)
-            axes_world = torch.einsum("vab,pjb->pvaj", self.axes, rot).reshape(n * v_count, 3, 3)
-            origins = pos.repeat_interleave(v_count, dim=0)  # [C, 3], C = P * V
-            dirs = torch.einsum("vrb,pjb->pvrj", self.dirs, rot).reshape(n * v_count, -1, 3)
-            cand = frustum_candidates(origins, axes_world, boxes_t, self.far)
-            t, idx = first_hits(origins, dirs, boxes_t, cand, t_max=float("inf"), ground=0.0)
-            planar = t * self.planar.repeat(n, 1)
-            far = ~(planar <= self.far)
-            cls = torch.where(idx >= 0, classes[idx.clamp(min=0)], torch.zeros_like(idx))
-            cls = torch.where(idx == GROUND, torch.full_like(cls, schema.SEMANTIC_GROUND), cls)
-            cls = torch.where(far, torch.full_like(cls, schema.SEMANTIC_NONE), cls)
-            idx = torch.where(far, torch.full_like(idx, MISS), idx)
-            shape = (n, v_count, res, res)
-            depth[s : s + n] = (
-                torch.where(far, torch.full_like(planar, self.far), planar).reshape(shape).numpy()
-            )
-            sem[s : s + n] = cls.reshape(shape).numpy().astype(np.uint8)
-            hit[s : s + n] = idx.reshape(shape).numpy()
-        return Views(depth, sem, hit)
+        p_count, res = len(positions), self.resolution
+        rays = (p_count, len(schema.VIEWS), res * res)
+        depth, sem, hit = np.empty(rays, np.float32), np.empty(rays, np.uint8), np.empty(rays, np.int64)
+        rot = quat_to_matrix(np.asarray(quats, np.float64)).astype(np.float32)  # [P, 3, 3] body -> world
+        boxes = np.ascontiguousarray(boxes, np.float32).reshape(-1, 6)
+        classes = np.ascontiguousarray(semantic, np.uint8).reshape(-1)
+        _render_kernel(
+            np.ascontiguousarray(positions, np.float32).reshape(-1, 3),
+            rot,
+            self.axes,
+            self.dirs,
+            self.planar,
+            boxes,
+            classes,
+            self.far,
+            depth,
+            sem,
+            hit,
+        )
+        shape = (p_count, len(schema.VIEWS), res, res)
+        return Views(depth.reshape(shape), sem.reshape(shape), hit.reshape(shape))
