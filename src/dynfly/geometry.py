@@ -14,28 +14,35 @@ import torch
 Array = np.ndarray | torch.Tensor
 
 
-def _stack(parts: list, like: Array) -> Array:
-    if isinstance(like, torch.Tensor):
-        return torch.stack(parts, dim=-1)
-    return np.stack(parts, axis=-1)
+# The rotation's 9 entries, row-major, from the products p = (u u^T).ravel() of the unit quaternion
+# u = [x, y, z, w]: 1 - 2 * (p[_FIRST] + _SIGN * p[_SECOND]) on the diagonal, 2 * (same) off it.
+_FIRST = np.array([5, 4, 2, 4, 0, 9, 2, 9, 0])
+_SECOND = np.array([10, 11, 7, 11, 10, 3, 7, 3, 5])
+_SIGN = np.array([1.0, -1.0, 1.0, 1.0, 1.0, -1.0, -1.0, 1.0, 1.0])
+_DIAGONAL = np.eye(3, dtype=bool).ravel()
 
 
 def quat_to_matrix(q: Array) -> Array:
     """``[..., 4]`` quaternion [x, y, z, w] -> ``[..., 3, 3]`` rotation body -> world (normalised first)."""
-    norm = (
-        q.norm(dim=-1, keepdim=True)
-        if isinstance(q, torch.Tensor)
-        else np.linalg.norm(q, axis=-1, keepdims=True)
-    )
-    x, y, z, w = (q / norm)[..., 0], (q / norm)[..., 1], (q / norm)[..., 2], (q / norm)[..., 3]
-    rows = [
-        _stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)], q),
-        _stack([2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)], q),
-        _stack([2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], q),
-    ]
     if isinstance(q, torch.Tensor):
-        return torch.stack(rows, dim=-2)
-    return np.stack(rows, axis=-2)
+        return _quat_to_matrix_torch(q)
+    unit = q / np.linalg.norm(q, axis=-1, keepdims=True)
+    products = (unit[..., :, None] * unit[..., None, :]).reshape(*unit.shape[:-1], 16)
+    inner = products[..., _FIRST] + products[..., _SECOND] * _SIGN.astype(unit.dtype)
+    entries = np.where(_DIAGONAL, 1 - 2 * inner, 2 * inner)
+    # C order, as matmul takes the same (BLAS) path for it as for any other freshly built matrix
+    return np.ascontiguousarray(entries).reshape(*unit.shape[:-1], 3, 3)
+
+
+def _quat_to_matrix_torch(q: torch.Tensor) -> torch.Tensor:
+    unit = q / q.norm(dim=-1, keepdim=True)
+    x, y, z, w = unit[..., 0], unit[..., 1], unit[..., 2], unit[..., 3]
+    rows = [
+        torch.stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)], dim=-1),
+        torch.stack([2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)], dim=-1),
+        torch.stack([2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], dim=-1),
+    ]
+    return torch.stack(rows, dim=-2)
 
 
 def yaw_to_quat(yaw: Array) -> Array:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from dynfly.sim.raycast import GROUND, MISS, segment_collisions
@@ -54,3 +56,57 @@ def test_uav_free_flight_yaw_and_hover():
     np.testing.assert_allclose(flight.yaw[0], np.pi / 2)  # east; the vertical segment keeps it
     assert len(flight.logged[0]) == 3 + 2  # 3 m east in 1 m pieces, no duplicate for the hover, 2 m up
     assert subdivide(np.zeros(3), np.zeros(3), 1.0).shape == (0, 3)
+
+
+def _fly_one_by_one(position, yaw, waypoints, frac, idx, spacing):
+    """One drone, segment after segment: the flight ``fly`` computes for all drones at once, given the
+    collision ``frac [k]`` / ``idx [k]`` of its segments."""
+    pos, heading, hit, logged = position, yaw, MISS, []
+    for j, end in enumerate(waypoints):
+        start = pos
+        if np.isfinite(frac[j]):
+            end, hit = start + frac[j] * (end - start), idx[j]
+        d = end - start
+        if d[0] ** 2 + d[1] ** 2 > 1e-3**2:  # more than a millimetre of horizontal motion
+            heading = math.atan2(d[1], d[0])
+        length = math.sqrt(d[0] ** 2 + d[1] ** 2 + d[2] ** 2)
+        if length >= 1e-9:
+            n = max(1, math.ceil(length / spacing - 1e-9))
+            logged += [start + (i / n) * d for i in range(1, n + 1)]
+        pos = end
+        if hit != MISS:
+            break
+    return pos, heading, hit != MISS, hit, np.array(logged).reshape(-1, 3)
+
+
+def test_uav_flies_all_drones_as_one_by_one():
+    rng = np.random.default_rng(0)
+    boxes = np.concatenate([rng.uniform(0, 60, (12, 3)), np.zeros((12, 3))], axis=1)
+    boxes[:, 2] = -rng.uniform(5, 25, 12)  # buildings standing on the ground (z = 0)
+    boxes[:, 3:5] = boxes[:, :2] + rng.uniform(3, 10, (12, 2))
+    kinds = {"collided": 0, "ground": 0, "hover": 0, "vertical": 0}
+    for k, spacing in [(5, 1.0), (1, 0.5), (3, 2.0), (0, 1.0)]:
+        b = 64
+        start = np.concatenate([rng.uniform(0, 70, (b, 2)), rng.uniform(-30, -1, (b, 1))], axis=1)
+        moves = rng.normal(0.0, 4.0, (b, k, 3))
+        moves[rng.random((b, k)) < 0.15] = 0.0  # hovers
+        moves[rng.random((b, k)) < 0.15, :2] = 0.0  # straight up or down
+        waypoints = start[:, None] + np.cumsum(moves, axis=1)
+        yaw = rng.uniform(-np.pi, np.pi, b)
+        flight = fly(start, yaw, waypoints, boxes, radius=0.5, spacing=spacing)
+        path = np.concatenate([start[:, None], waypoints], axis=1)
+        frac, idx = segment_collisions(path[:, :-1].reshape(-1, 3), path[:, 1:].reshape(-1, 3), boxes, 0.5)
+        for i in range(b):
+            pos, heading, collided, hit, logged = _fly_one_by_one(
+                start[i], yaw[i], waypoints[i], frac.reshape(b, k)[i], idx.reshape(b, k)[i], spacing
+            )
+            np.testing.assert_array_equal(flight.positions[i], pos)
+            assert flight.yaw[i] == heading
+            assert flight.collided[i] == collided and flight.hit[i] == hit
+            np.testing.assert_allclose(flight.logged[i], logged, rtol=0, atol=1e-12)
+            kinds["collided"] += collided
+            kinds["ground"] += hit == GROUND
+        kinds["hover"] += int((moves == 0).all(-1).sum())
+        kinds["vertical"] += int(((moves[..., :2] == 0).all(-1) & (moves[..., 2] != 0)).sum())
+        assert flight.logged_points.shape == (flight.logged_counts.sum(), 3)
+    assert all(count > 3 for count in kinds.values()), kinds

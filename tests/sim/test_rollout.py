@@ -4,11 +4,12 @@ and the closed loop hands the policy exactly the dataset's observations along th
 from __future__ import annotations
 
 import numpy as np
+import pytest
 import torch
 
 from dynfly.data import schema
 from dynfly.data.episode import Episode
-from dynfly.geometry import yaw_to_quat
+from dynfly.geometry import body_to_world, yaw_to_quat
 from dynfly.sim.policies import ForwardPolicy
 from dynfly.sim.rollout import ClosedLoopWorld
 
@@ -115,3 +116,111 @@ def test_lockstep_batches_are_split_by_batch_size(tiny_source):
     logs = tiny_source.world().rollout(expert, episodes, progress=False, batch_size=5, max_steps=2)
     assert sizes == [5, 5, 3, 3] and len(logs) == len(episodes)
     assert [log.extras["episode_index"] for log in logs] == list(range(len(episodes)))
+
+
+def _mixed_policy(batch):
+    """Per episode (by index mod 5): the expert, the expert wobbling sideways, hovering, flying the expert's
+    waypoints mirrored (away from the target), diving to the ground. A function of each row alone."""
+    wp = batch[schema.WAYPOINTS].clone()
+    episode, frame = batch[schema.EPISODE], batch[schema.FRAME]
+    t = torch.arange(1, wp.shape[1] + 1, dtype=torch.float32)
+    kind = episode % 5
+    wobble = torch.sin(episode[:, None] * 1.3 + frame[:, None] * 0.7 + t)
+    wp[kind == 1, :, 1] += 2.0 * wobble[kind == 1]
+    wp[kind == 2] *= 0.01
+    wp[kind == 3, :, :2] *= -1.0
+    wp[kind == 4] = torch.stack([2.0 * t, 0.0 * t, 0.4 * t * t], dim=-1)
+    return wp
+
+
+def test_lockstep_flies_every_episode_as_alone(tiny_source):
+    episodes = tiny_source.episodes("test_seen") + tiny_source.episodes("unseen_map")  # two maps
+    world = tiny_source.world()
+    together = world.rollout(_mixed_policy, episodes, progress=False, max_steps=24, execute=4)
+    assert {log.end_reason for log in together} == {"stop", "stuck", "collision", "diverging", "step_limit"}
+    for batch_size in (1, 5):
+        apart = world.rollout(
+            _mixed_policy, episodes, progress=False, max_steps=24, execute=4, batch_size=batch_size
+        )
+        for a, b in zip(together, apart, strict=True):
+            assert (a.end_reason, a.steps, a.extras["collided_with"]) == (
+                b.end_reason,
+                b.steps,
+                b.extras["collided_with"],
+            )
+            np.testing.assert_array_equal(a.flown, b.flown)
+            np.testing.assert_array_equal(a.commanded, b.commanded)
+    for log in together:
+        assert (log.extras["collided_with"] is not None) == (log.end_reason == "collision")
+        assert len(log.commanded) == 7 * log.steps
+
+
+def test_closed_loop_progress_waypoints_and_history_by_brute_force(tiny_source):
+    """Re-derives every step's expert waypoints (nearest reference point from the progress so far on, the
+    first on ties) and history (the last 3 observed positions and depth views) episode by episode from the
+    logs."""
+    episodes = tiny_source.episodes("test_seen")
+    horizon, history, execute = 7, 3, 2
+    seen: list[dict] = []
+
+    def recording(batch):
+        seen.append({k: v.clone() for k, v in batch.items()})
+        return _mixed_policy(batch)
+
+    world = tiny_source.world()
+    logs = world.rollout(
+        recording, episodes, progress=False, max_steps=9, execute=execute, history=history, horizon=horizon
+    )
+    jumps = set()
+    for e, (episode, log) in enumerate(zip(episodes, logs)):
+        ref = episode.reference
+        # step s starts where step s - 1 ended: at its execute-th commanded waypoint (it did not collide)
+        starts = [ref[0]] + [log.commanded[s * horizon + execute - 1] for s in range(log.steps - 1)]
+        progress = 0
+        for s, position in enumerate(starts):
+            row = seen[s][schema.EPISODE].tolist().index(e)
+            quat = seen[s][schema.POSE][row, 3:].double().numpy()
+            before, progress = (
+                progress,
+                progress + int(np.argmin(np.linalg.norm(ref[progress:] - position, axis=1))),
+            )
+            jumps.add(progress - before)
+            expected = ref[np.minimum(np.arange(progress + 1, progress + 1 + horizon), len(ref) - 1)]
+            got = body_to_world(seen[s][schema.WAYPOINTS][row].double().numpy(), position, quat)
+            np.testing.assert_allclose(got, expected, atol=1e-4, err_msg=f"episode {e} step {s}")
+            k = min(s, history)
+            assert seen[s][schema.HISTORY_MASK][row].tolist() == [i >= history - k for i in range(history)]
+            hist = seen[s][schema.HISTORY][row].double().numpy()
+            np.testing.assert_allclose(hist[: history - k], 0.0)
+            np.testing.assert_allclose(
+                body_to_world(hist[history - k :], position, quat),
+                np.reshape(starts[s - k : s], (k, 3)),
+                atol=1e-4,
+            )
+            for slot, past in zip(range(history - k, history), range(s - k, s)):
+                past_row = seen[past][schema.EPISODE].tolist().index(e)
+                np.testing.assert_allclose(
+                    seen[s][schema.HISTORY_DEPTH][row, slot], seen[past][schema.DEPTH][past_row], rtol=1e-6
+                )
+    assert len(jumps) > 3  # the progress advanced by varying amounts, not the same every step
+
+
+def test_malformed_policy_output_names_the_episodes(tiny_source):
+    episodes = tiny_source.episodes("test_seen")[:4]
+    assert len({e.episode_id for e in episodes}) == 4
+
+    def nan_for_episode_2_after_episode_0_ended(batch):
+        wp = batch[schema.WAYPOINTS].clone()
+        episode, frame = batch[schema.EPISODE], batch[schema.FRAME]
+        wp[episode == 0] = 0.0  # stuck: ends after step 0, so episode 2 is row 1 at step 1
+        if int(frame[0]) == 1:
+            wp[episode == 2] = float("nan")
+        return wp
+
+    world = tiny_source.world()
+    with pytest.raises(
+        ValueError, match=rf"non-finite waypoints for episodes \['{episodes[2].episode_id}'\]"
+    ):
+        world.rollout(nan_for_episode_2_after_episode_0_ended, episodes, progress=False)
+    with pytest.raises(ValueError, match=r"policy returned shape \(4, 7\), expected \[4, T, 3\]"):
+        world.rollout(lambda b: b[schema.WAYPOINTS][..., 0], episodes, progress=False)

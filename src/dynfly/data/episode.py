@@ -60,12 +60,16 @@ def expert_waypoints(reference: np.ndarray, log_index: int, horizon: int) -> np.
 def odometry(
     position: np.ndarray, quat: np.ndarray, start_position: np.ndarray, start_quat: np.ndarray
 ) -> np.ndarray:
-    """``float32 [4]``: ``position`` (world ``[3]``) in the body frame of the start pose (world ``[3]`` +
-    quaternion ``[4]``), metres, and the yaw change ``yaw(quat) - yaw(start_quat)`` in radians, wrapped to
-    ``[-pi, pi)`` (positive = turned right). OpenUAV's ``trajectory`` rows hold the same relative pose."""
-    rel = world_to_body(np.asarray(position, np.float64)[None], start_position, start_quat)[0]
-    dyaw = wrap_angle(float(quat_to_yaw(np.asarray(quat))) - float(quat_to_yaw(np.asarray(start_quat))))
-    return np.array([*rel, dyaw], np.float32)
+    """``float32 [..., 4]``: ``position`` (world ``[..., 3]``) in the body frame of the start pose (world
+    ``[..., 3]`` + quaternion ``[..., 4]``), metres, and the yaw change ``yaw(quat) - yaw(start_quat)`` in
+    radians, wrapped to ``[-pi, pi)`` (positive = turned right). OpenUAV's ``trajectory`` rows hold the same
+    relative pose."""
+    position = np.asarray(position, np.float64)
+    rel = world_to_body(position[..., None, :], start_position, start_quat)[..., 0, :]
+    yaw_now = np.asarray(quat_to_yaw(np.asarray(quat)), np.float64)
+    yaw_start = np.asarray(quat_to_yaw(np.asarray(start_quat)), np.float64)
+    dyaw = wrap_angle(yaw_now - yaw_start)
+    return np.concatenate([rel, dyaw[..., None]], axis=-1).astype(np.float32)
 
 
 def instruction_features(
@@ -74,6 +78,71 @@ def instruction_features(
     """What an instruction contributes to every observation: hashed word ids ``int64 [length]`` and its numbers
     ``(values float32 [K], mask bool [K])``, K = :data:`~dynfly.data.schema.INSTRUCTION_NUMBERS_K`."""
     return tokenize(text, length, vocab), numbers(text, schema.INSTRUCTION_NUMBERS_K)
+
+
+def history_mask(past_count: np.ndarray, history: int) -> np.ndarray:
+    """``bool [B, history]``: which entries of right-aligned history buffers hold one of the
+    ``past_count [B]`` most recent past frames (the last ``min(past_count, history)`` entries)."""
+    return np.arange(history) >= history - np.asarray(past_count)[:, None]
+
+
+def make_observations(
+    positions: np.ndarray,
+    quats: np.ndarray,
+    depth_u8: np.ndarray | None,
+    semantic: np.ndarray | None,
+    past_positions: np.ndarray,
+    past_depth_u8: np.ndarray | None,
+    past_count: np.ndarray,
+    instruction_ids: np.ndarray,
+    *,
+    start_positions: np.ndarray,
+    start_quats: np.ndarray,
+    instruction_numbers: tuple[np.ndarray, np.ndarray],
+) -> dict[str, np.ndarray]:
+    """The observation keys of :mod:`dynfly.data.schema` for a batch of B poses.
+
+    positions ``[B, 3]`` and quats ``[B, 4]`` world; depth_u8 / semantic ``[B, V, H, W]`` (None: zero views of
+    size 1). past_positions ``[B, history, 3]`` world and past_depth_u8 ``[B, history, V, H, W]`` (or None)
+    are history buffers (``history`` may be 0), oldest first and right-aligned: of row b only the last
+    ``past_count[b]`` entries are past frames (the rest is ignored; the observation has zeros there and
+    ``history_mask`` False). start_positions ``[B, 3]`` / start_quats ``[B, 4]`` world: the odometry origins;
+    instruction_ids ``[B, L]``; instruction_numbers: ``(values [B, K], mask [B, K])`` from
+    :func:`dynfly.data.text.numbers`."""
+    if depth_u8 is None:
+        depth_u8 = np.zeros((len(positions), len(schema.VIEWS), 1, 1), np.uint8)
+    if semantic is None:
+        semantic = np.zeros_like(depth_u8)
+    history = past_positions.shape[1]
+    mask = history_mask(past_count, history)
+    body = world_to_body(past_positions, positions, quats)  # [B, history, 3]
+    hist = np.where(mask[..., None], body, 0).astype(np.float32)
+    hist_depth = np.zeros((len(positions), history, *depth_u8.shape[1:]), np.float32)
+    if past_depth_u8 is not None:
+        # uint8 / float divides in float64, then rounds to float32 (the current views divide in float32)
+        np.divide(past_depth_u8, schema.DEPTH_UINT8_SCALE, out=hist_depth, where=mask[..., None, None, None])
+    values, flags = instruction_numbers
+    return {
+        schema.DEPTH: depth_u8.astype(np.float32) / schema.DEPTH_UINT8_SCALE,
+        schema.SEMANTIC: semantic.astype(np.int64),
+        schema.HISTORY: hist,
+        schema.HISTORY_MASK: mask,
+        schema.HISTORY_DEPTH: hist_depth,
+        schema.INSTRUCTION: np.asarray(instruction_ids),
+        schema.INSTRUCTION_NUMBERS: np.asarray(values, np.float32),
+        schema.INSTRUCTION_NUMBERS_MASK: np.asarray(flags, bool),
+        schema.ODOMETRY: odometry(positions, quats, start_positions, start_quats),
+        schema.POSE: np.concatenate([positions, quats], axis=-1).astype(np.float32),
+    }
+
+
+def _history_buffer(past: np.ndarray, history: int) -> np.ndarray:
+    """``[1, history, ...]``: the last ``min(len(past), history)`` rows of ``past [k, ...]``,
+    right-aligned."""
+    k = min(len(past), history)
+    buffer = np.zeros((1, history, *past.shape[1:]), past.dtype)
+    buffer[0, history - k :] = past[len(past) - k :]
+    return buffer
 
 
 def make_observation(
@@ -90,7 +159,7 @@ def make_observation(
     start_quat: np.ndarray,
     instruction_numbers: tuple[np.ndarray, np.ndarray],
 ) -> dict[str, np.ndarray]:
-    """The observation keys of :mod:`dynfly.data.schema` for one pose.
+    """The observation keys of :mod:`dynfly.data.schema` for one pose (:func:`make_observations` of one row).
 
     position ``[3]`` and quat ``[4]`` world; depth_u8 / semantic ``[V, H, W]`` (None: zero views of size 1);
     past_positions ``[k, 3]`` world, oldest first (k may be 0); past_depth_u8 ``[k, V, H, W]`` or None.
@@ -98,32 +167,25 @@ def make_observation(
     start_position ``[3]`` / start_quat ``[4]`` world: the pose of the episode's first image frame (odometry
     origin); instruction_numbers: ``(values [K], mask [K])`` from :func:`dynfly.data.text.numbers`.
     """
-    if depth_u8 is None:
-        depth_u8 = np.zeros((len(schema.VIEWS), 1, 1), np.uint8)
-    if semantic is None:
-        semantic = np.zeros_like(depth_u8)
-    views_shape = depth_u8.shape
+    past_positions = np.asarray(past_positions).reshape(-1, 3)
     k = min(len(past_positions), history)
-    hist = np.zeros((history, 3), np.float32)
-    mask = np.zeros(history, bool)
-    hist_depth = np.zeros((history, *views_shape), np.float32)
-    if k > 0:
-        hist[history - k :] = world_to_body(past_positions[-k:], position, quat)
-        mask[history - k :] = True
-        if past_depth_u8 is not None:
-            hist_depth[history - k :] = past_depth_u8[-k:] / schema.DEPTH_UINT8_SCALE
-    return {
-        schema.DEPTH: depth_u8.astype(np.float32) / schema.DEPTH_UINT8_SCALE,
-        schema.SEMANTIC: semantic.astype(np.int64),
-        schema.HISTORY: hist,
-        schema.HISTORY_MASK: mask,
-        schema.HISTORY_DEPTH: hist_depth,
-        schema.INSTRUCTION: instruction_ids,
-        schema.INSTRUCTION_NUMBERS: np.asarray(instruction_numbers[0], np.float32),
-        schema.INSTRUCTION_NUMBERS_MASK: np.asarray(instruction_numbers[1], bool),
-        schema.ODOMETRY: odometry(position, quat, start_position, start_quat),
-        schema.POSE: np.concatenate([position, quat]).astype(np.float32),
-    }
+    obs = make_observations(
+        np.asarray(position)[None],
+        np.asarray(quat)[None],
+        None if depth_u8 is None else depth_u8[None],
+        None if semantic is None else semantic[None],
+        _history_buffer(past_positions, history),
+        None if past_depth_u8 is None else _history_buffer(past_depth_u8, history),
+        np.array([k]),
+        np.asarray(instruction_ids)[None],
+        start_positions=np.asarray(start_position)[None],
+        start_quats=np.asarray(start_quat)[None],
+        instruction_numbers=(
+            np.asarray(instruction_numbers[0])[None],
+            np.asarray(instruction_numbers[1])[None],
+        ),
+    )
+    return {key: value[0] for key, value in obs.items()}
 
 
 def make_sample(

@@ -1,9 +1,11 @@
 """The closed loop: all active episodes observe, are planned for in one policy call, fly the first ``execute``
 waypoints with the kinematic UAV, and end on stop, collision, stuck, diverging or the step limit.
 
-Observations come from :func:`dynfly.data.episode.make_observation` (the function the datasets use), plus the
-expert keys ``WAYPOINTS`` / ``TARGET`` from the reference at the current pose, so oracle front-ends and the
-expert policy run unchanged. World NED metres; waypoints from the policy are in the current body frame.
+Observations come from :func:`dynfly.data.episode.make_observations` (the batched form of the function the
+datasets use), plus the expert keys ``WAYPOINTS`` / ``TARGET`` from the reference at the current pose, so
+oracle front-ends and the expert policy run unchanged. World NED metres; waypoints from the policy are in the
+current body frame. The state of a chunk of episodes flown in lockstep lives in arrays over its episodes; only
+the renderer, the UAV and the detector run once per map and step.
 """
 
 from __future__ import annotations
@@ -14,7 +16,7 @@ import numpy as np
 import torch
 
 from dynfly.data import schema
-from dynfly.data.episode import Episode, expert_waypoints, instruction_features, make_observation
+from dynfly.data.episode import Episode, instruction_features, make_observations
 from dynfly.geometry import body_to_world, quat_to_yaw, world_to_body, yaw_to_quat
 from dynfly.sim.city import City
 from dynfly.sim.detector import target_visible
@@ -25,6 +27,7 @@ from dynfly.types import EpisodeLog
 
 Policy = Callable[[dict[str, torch.Tensor]], torch.Tensor]
 END_REASONS = ("stop", "collision", "stuck", "diverging", "step_limit")
+RUNNING = -1  # end-reason code of an episode still flying; others index END_REASONS
 STUCK_DISTANCE = 0.1  # metres moved in one step below which the drone is stuck
 DIVERGING_STEPS = 10  # consecutive steps of growing distance to the target
 PLOT_MARGIN = 15.0  # metres around an episode within which boxes are kept in its log (for plots)
@@ -103,12 +106,6 @@ class ClosedLoopWorld:
                 )
         return logs
 
-    def _groups(self, episodes: list[Episode], rows: np.ndarray) -> dict[str, np.ndarray]:
-        groups: dict[str, list[int]] = {}
-        for r in rows:
-            groups.setdefault(episodes[r].map_name, []).append(int(r))
-        return {k: np.asarray(v) for k, v in groups.items()}
-
     def _rollout_chunk(
         self,
         policy,
@@ -124,159 +121,162 @@ class ClosedLoopWorld:
         tick,
     ) -> list[EpisodeLog]:
         n = len(episodes)
-        pos = np.stack([e.reference[0] for e in episodes]).astype(np.float64)
-        yaw = np.array([float(quat_to_yaw(e.orientation[0])) for e in episodes])
-        targets = np.stack([e.target_position for e in episodes]).astype(np.float64)
-        target_box = np.array([int(e.extras["target_box"]) for e in episodes])
-        start_pos, start_quat = pos.copy(), yaw_to_quat(yaw)  # odometry origin: the take-off pose
         text = [instruction_features(e.instruction, self.instruction_length, self.vocab) for e in episodes]
-        progress_idx = np.zeros(n, np.int64)
-        flown: list[list[np.ndarray]] = [[p[None].copy()] for p in pos]
-        commanded: list[list[np.ndarray]] = [[] for _ in range(n)]
-        past_pos: list[list[np.ndarray]] = [[] for _ in range(n)]
-        past_depth: list[list[np.ndarray]] = [[] for _ in range(n)]
-        active = np.ones(n, bool)
-        reason = [""] * n
-        steps = np.zeros(n, np.int64)
-        growing = np.zeros(n, np.int64)
-        last_dist = np.linalg.norm(pos - targets, axis=1)
-        collided_with = np.full(n, -1, np.int64)
+        state = _ChunkState(episodes, text, history, self.renderer.resolution)
+        flown, commanded = _PerEpisode(n), _PerEpisode(n)
+        flown.add(np.arange(n), state.pos.copy())
         for step in range(max_steps):
-            rows = np.flatnonzero(active)
+            rows = np.flatnonzero(state.reason == RUNNING)
             if len(rows) == 0:
                 break
-            quats = yaw_to_quat(yaw[rows])
-            groups = self._groups(episodes, rows)
-            depth_u8 = np.empty(
-                (len(rows), len(schema.VIEWS), self.renderer.resolution, self.renderer.resolution), np.uint8
-            )
-            semantic = np.empty_like(depth_u8)
-            where = {int(r): i for i, r in enumerate(rows)}
-            for name, members in groups.items():
-                local = np.array([where[int(r)] for r in members])
-                views = self.renderer.render(
-                    pos[members], quats[local], self.cities[name].boxes, self.cities[name].semantic
-                )
-                depth_u8[local], semantic[local] = views.depth_uint8(), views.semantic
-            samples = []
-            for i, r in enumerate(rows):
-                e = episodes[r]
-                past = np.asarray(past_pos[r]).reshape(-1, 3)
-                obs = make_observation(
-                    pos[r],
-                    quats[i],
-                    depth_u8[i],
-                    semantic[i],
-                    past,
-                    np.stack(past_depth[r]) if past_depth[r] else None,
-                    text[r][0],
-                    history,
-                    start_position=start_pos[r],
-                    start_quat=start_quat[r],
-                    instruction_numbers=text[r][1],
-                )
-                rest = e.reference[progress_idx[r] :]
-                progress_idx[r] += int(np.argmin(np.linalg.norm(rest - pos[r], axis=1)))
-                wp = world_to_body(
-                    expert_waypoints(e.reference, int(progress_idx[r]), horizon), pos[r], quats[i]
-                )
-                obs[schema.WAYPOINTS] = wp.astype(np.float32)
-                obs[schema.TARGET] = obs[schema.WAYPOINTS][schema.anchor_index(horizon)].copy()
-                obs[schema.EPISODE] = np.int64(offset + r)
-                obs[schema.FRAME] = np.int64(step)
-                samples.append(obs)
-            batch = {k: torch.from_numpy(np.stack([o[k] for o in samples])) for k in samples[0]}
-            if device is not None:
-                batch = {k: v.to(device) for k, v in batch.items()}
-            with torch.no_grad():
-                out = policy(batch)
-            out = out.detach().to("cpu", torch.float64).numpy()
-            if out.ndim != 3 or out.shape[0] != len(rows) or out.shape[2] != 3:
-                raise ValueError(
-                    f"rollout: policy returned shape {tuple(out.shape)}, expected [{len(rows)}, T, 3]"
-                )
-            if not np.isfinite(out).all():
-                bad = [
-                    episodes[rows[i]].episode_id for i in np.flatnonzero(~np.isfinite(out).all(axis=(1, 2)))
-                ]
-                raise ValueError(f"rollout: policy returned non-finite waypoints for episodes {bad[:5]}")
-            world_wp = body_to_world(out, pos[rows], quats)  # [b, T, 3]
-            k = min(execute, out.shape[1])
-            new_pos, new_yaw = pos[rows].copy(), yaw[rows].copy()
-            hit_now = np.zeros(len(rows), bool)
-            for name, members in groups.items():
-                local = np.array([where[int(r)] for r in members])
-                flight = fly(
-                    pos[members],
-                    yaw[members],
-                    world_wp[local, :k],
-                    self.cities[name].boxes,
-                    self.drone_radius,
-                )
-                new_pos[local], new_yaw[local], hit_now[local] = flight.positions, flight.yaw, flight.collided
-                for j, r in enumerate(members):
-                    if len(flight.logged[j]):
-                        flown[r].append(flight.logged[j])
-                    collided_with[r] = flight.hit[j]
-            for i, r in enumerate(rows):
-                commanded[r].append(world_wp[i])
-                past_pos[r] = [*past_pos[r], pos[r].copy()][-history:] if history > 0 else []
-                past_depth[r] = [*past_depth[r], depth_u8[i]][-history:] if history > 0 else []
-            moved = np.linalg.norm(new_pos - pos[rows], axis=1)
-            pos[rows], yaw[rows] = new_pos, new_yaw
-            steps[rows] += 1
-            seen = np.zeros(len(rows), bool)
-            for name, members in groups.items():
-                local = np.array([where[int(r)] for r in members])
-                seen[local] = target_visible(
-                    pos[members],
-                    yaw_to_quat(yaw[members]),
-                    target_box[members],
-                    self.cities[name].boxes,
-                    stop_distance,
-                )
-            dist = np.linalg.norm(pos[rows] - targets[rows], axis=1)
-            growing[rows] = np.where(dist > last_dist[rows], growing[rows] + 1, 0)
-            last_dist[rows] = dist
-            for i, r in enumerate(rows):
-                if hit_now[i]:
-                    reason[r] = "collision"
-                elif seen[i]:
-                    reason[r] = "stop"
-                elif moved[i] < STUCK_DISTANCE:
-                    reason[r] = "stuck"
-                elif growing[r] >= DIVERGING_STEPS:
-                    reason[r] = "diverging"
-                if reason[r]:
-                    active[r] = False
+            pos, quats = state.pos[rows], yaw_to_quat(state.yaw[rows])
+            groups = state.map_groups(rows)
+            depth_u8, semantic = self._render(state, rows, quats, groups)
+            batch = self._observe(state, rows, quats, depth_u8, semantic, horizon)
+            batch[schema.EPISODE] = (offset + rows).astype(np.int64)
+            batch[schema.FRAME] = np.full(len(rows), step, np.int64)
+            out = self._plan(policy, batch, device, episodes, rows)
+            world_wp = body_to_world(out, pos, quats)  # [b, T, 3]
+            commanded.add(np.repeat(rows, world_wp.shape[1]), world_wp.reshape(-1, 3))
+            hit_now = self._fly(state, rows, groups, world_wp[:, : min(execute, out.shape[1])], flown)
+            state.push_history(rows, pos, depth_u8)
+            seen = self._seen(state, rows, groups, stop_distance)
+            state.end_step(rows, pos, hit_now, seen)
             tick()
+        paths, commands = flown.split(), commanded.split()
         return [
             self._log(
                 episodes[r],
                 split,
-                flown[r],
-                commanded[r],
-                reason[r] or "step_limit",
-                int(steps[r]),
-                int(collided_with[r]) if reason[r] == "collision" else None,
+                paths[r],
+                commands[r],
+                END_REASONS[state.reason[r]] if state.reason[r] != RUNNING else "step_limit",
+                int(state.steps[r]),
+                int(state.collided_with[r]) if state.reason[r] == END_REASONS.index("collision") else None,
                 offset + r,
             )
             for r in range(n)
         ]
 
+    def _observe(
+        self,
+        state: _ChunkState,
+        rows: np.ndarray,
+        quats: np.ndarray,
+        depth_u8: np.ndarray,
+        semantic: np.ndarray,
+        horizon: int,
+    ) -> dict[str, np.ndarray]:
+        """The observations of the episodes ``rows`` (poses ``state.pos[rows]``, ``quats [b, 4]``, views
+        ``[b, V, R, R]``) and the expert keys: the ``horizon`` reference points after the progress along it,
+        which this advances, in the body frame."""
+        pos = state.pos[rows]
+        batch = make_observations(
+            pos,
+            quats,
+            depth_u8,
+            semantic,
+            state.past_pos[rows],
+            state.past_depth[rows],
+            state.past_count[rows],
+            state.instruction_ids[rows],
+            start_positions=state.start_pos[rows],
+            start_quats=state.start_quat[rows],
+            instruction_numbers=(state.instruction_numbers[rows], state.instruction_numbers_mask[rows]),
+        )
+        state.progress[rows] = progress_along(state.reference, rows, state.progress[rows], pos)
+        waypoints = reference_waypoints(
+            state.reference, state.reference_len, rows, state.progress[rows], horizon
+        )
+        batch[schema.WAYPOINTS] = world_to_body(waypoints, pos, quats).astype(np.float32)
+        batch[schema.TARGET] = batch[schema.WAYPOINTS][:, schema.anchor_index(horizon)].copy()
+        return batch
+
+    def _render(
+        self, state: _ChunkState, rows: np.ndarray, quats: np.ndarray, groups: list[tuple[str, np.ndarray]]
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """``(depth uint8, semantic) [b, V, R, R]`` of the episodes ``rows`` at their poses (positions
+        ``state.pos[rows]``, ``quats [b, 4]``)."""
+        res = self.renderer.resolution
+        depth_u8 = np.empty((len(rows), len(schema.VIEWS), res, res), np.uint8)
+        semantic = np.empty_like(depth_u8)
+        for name, local in groups:
+            city = self.cities[name]
+            views = self.renderer.render(state.pos[rows[local]], quats[local], city.boxes, city.semantic)
+            depth_u8[local], semantic[local] = views.depth_uint8(), views.semantic
+        return depth_u8, semantic
+
+    def _plan(
+        self, policy: Policy, batch: dict[str, np.ndarray], device, episodes: list[Episode], rows: np.ndarray
+    ) -> np.ndarray:
+        """The policy's body-frame waypoints ``float64 [b, T, 3]`` for ``batch`` (of the episodes ``rows``); a
+        clear error if malformed."""
+        tensors = {k: torch.from_numpy(v) for k, v in batch.items()}
+        if device is not None:
+            tensors = {k: v.to(device) for k, v in tensors.items()}
+        with torch.no_grad():
+            out = policy(tensors)
+        out = out.detach().to("cpu", torch.float64).numpy()
+        b = len(rows)
+        if out.ndim != 3 or out.shape[0] != b or out.shape[2] != 3:
+            raise ValueError(f"rollout: policy returned shape {tuple(out.shape)}, expected [{b}, T, 3]")
+        if not np.isfinite(out).all():
+            bad = [episodes[rows[i]].episode_id for i in np.flatnonzero(~np.isfinite(out).all(axis=(1, 2)))]
+            raise ValueError(f"rollout: policy returned non-finite waypoints for episodes {bad[:5]}")
+        return out
+
+    def _fly(
+        self,
+        state: _ChunkState,
+        rows: np.ndarray,
+        groups: list[tuple[str, np.ndarray]],
+        waypoints: np.ndarray,
+        flown: _PerEpisode,
+    ) -> np.ndarray:
+        """Flies the episodes ``rows`` through world ``waypoints [b, k, 3]``, updating their poses and logging
+        the flown points; returns ``collided [b]``."""
+        hit_now = np.zeros(len(rows), bool)
+        for name, local in groups:
+            members = rows[local]
+            flight = fly(
+                state.pos[members],
+                state.yaw[members],
+                waypoints[local],
+                self.cities[name].boxes,
+                self.drone_radius,
+            )
+            state.pos[members], state.yaw[members] = flight.positions, flight.yaw
+            hit_now[local], state.collided_with[members] = flight.collided, flight.hit
+            flown.add(np.repeat(members, flight.logged_counts), flight.logged_points)
+        return hit_now
+
+    def _seen(
+        self, state: _ChunkState, rows: np.ndarray, groups: list[tuple[str, np.ndarray]], stop_distance: float
+    ) -> np.ndarray:
+        """``bool [b]``: the detector sees the target of each episode of ``rows`` within ``stop_distance``."""
+        seen = np.zeros(len(rows), bool)
+        for name, local in groups:
+            members = rows[local]
+            seen[local] = target_visible(
+                state.pos[members],
+                yaw_to_quat(state.yaw[members]),
+                state.target_box[members],
+                self.cities[name].boxes,
+                stop_distance,
+            )
+        return seen
+
     def _log(
         self,
         episode: Episode,
         split: str,
-        flown: list[np.ndarray],
-        commanded: list[np.ndarray],
+        path: np.ndarray,
+        cmd: np.ndarray,
         reason: str,
         steps: int,
         hit: int | None,
         index: int,
     ) -> EpisodeLog:
-        path = np.concatenate(flown)
-        cmd = np.concatenate(commanded) if commanded else np.zeros((0, 3))
         city = self.cities[episode.map_name]
         pts = np.concatenate([episode.reference, path])
         lo, hi = pts[:, :2].min(0) - PLOT_MARGIN, pts[:, :2].max(0) + PLOT_MARGIN
@@ -306,3 +306,142 @@ class ClosedLoopWorld:
                 "target_box": city.boxes[int(episode.extras["target_box"])],
             },
         )
+
+
+class _ChunkState:
+    """The lockstep state of n episodes, arrays over the episodes (world NED metres, radians).
+
+    pos ``[n, 3]`` / yaw ``[n]``: the current poses, starting at each reference's first point and heading;
+    instruction_ids ``[n, L]`` / instruction_numbers(_mask) ``[n, K]``: the instructions' features (``text``,
+    from :func:`~dynfly.data.episode.instruction_features`); reference ``[n, 3, Lmax]``: the references as
+    coordinate rows, padded with their last point (true lengths ``reference_len``); progress ``[n]``: the
+    reference index reached; past_pos ``[n, history, 3]`` / past_depth ``[n, history, V, R, R]`` uint8:
+    right-aligned buffers of the ``past_count`` most recent observed positions and depth views; reason
+    ``[n]``: :data:`RUNNING` or an index into :data:`END_REASONS`."""
+
+    def __init__(
+        self,
+        episodes: Sequence[Episode],
+        text: Sequence[tuple[np.ndarray, tuple[np.ndarray, np.ndarray]]],
+        history: int,
+        resolution: int,
+    ) -> None:
+        n = len(episodes)
+        self.pos = np.stack([e.reference[0] for e in episodes]).astype(np.float64)
+        self.yaw = np.array([float(quat_to_yaw(e.orientation[0])) for e in episodes])
+        self.targets = np.stack([e.target_position for e in episodes]).astype(np.float64)
+        self.target_box = np.array([int(e.extras["target_box"]) for e in episodes])
+        self.start_pos, self.start_quat = self.pos.copy(), yaw_to_quat(self.yaw)  # odometry origin: take-off
+        self.reference, self.reference_len = pad_references([e.reference for e in episodes])
+        self.instruction_ids = np.stack([ids for ids, _ in text])
+        self.instruction_numbers = np.stack([values for _, (values, _) in text])
+        self.instruction_numbers_mask = np.stack([mask for _, (_, mask) in text])
+        self.map_names = list(dict.fromkeys(e.map_name for e in episodes))
+        self.map_index = np.array([self.map_names.index(e.map_name) for e in episodes])
+        self.progress = np.zeros(n, np.int64)
+        self.past_pos = np.zeros((n, history, 3))
+        self.past_depth = np.zeros((n, history, len(schema.VIEWS), resolution, resolution), np.uint8)
+        self.past_count = np.zeros(n, np.int64)
+        self.reason = np.full(n, RUNNING, np.int64)
+        self.steps = np.zeros(n, np.int64)
+        self.growing = np.zeros(n, np.int64)
+        self.last_dist = np.linalg.norm(self.pos - self.targets, axis=1)
+        self.collided_with = np.full(n, -1, np.int64)
+
+    def map_groups(self, rows: np.ndarray) -> list[tuple[str, np.ndarray]]:
+        """``(map name, local)`` for each map among the episodes ``rows``: ``local`` indexes ``rows``."""
+        maps = self.map_index[rows]
+        groups = [(name, np.flatnonzero(maps == m)) for m, name in enumerate(self.map_names)]
+        return [(name, local) for name, local in groups if len(local)]
+
+    def push_history(self, rows: np.ndarray, positions: np.ndarray, depth_u8: np.ndarray) -> None:
+        """Appends the observed positions ``[b, 3]`` and depth views ``[b, V, R, R]`` of the episodes ``rows``
+        to their history buffers, dropping the oldest entry when full."""
+        history = self.past_pos.shape[1]
+        if history == 0:
+            return
+        self.past_pos[rows, :-1] = self.past_pos[rows, 1:]
+        self.past_depth[rows, :-1] = self.past_depth[rows, 1:]
+        self.past_pos[rows, -1], self.past_depth[rows, -1] = positions, depth_u8
+        self.past_count[rows] = np.minimum(self.past_count[rows] + 1, history)
+
+    def end_step(self, rows: np.ndarray, before: np.ndarray, hit: np.ndarray, seen: np.ndarray) -> None:
+        """Counts the step just flown by the episodes ``rows`` (from positions ``before [b, 3]``; ``hit`` /
+        ``seen [b]``: collided, target in view) and ends those that stop, collide, are stuck or diverge."""
+        moved = np.linalg.norm(self.pos[rows] - before, axis=1)
+        self.steps[rows] += 1
+        dist = np.linalg.norm(self.pos[rows] - self.targets[rows], axis=1)
+        self.growing[rows] = np.where(dist > self.last_dist[rows], self.growing[rows] + 1, 0)
+        self.last_dist[rows] = dist
+        self.reason[rows] = end_reasons(hit, seen, moved, self.growing[rows])
+
+
+class _PerEpisode:
+    """``[m, 3]`` rows of n episodes gathered step by step, split per episode in the order they were added."""
+
+    def __init__(self, n: int) -> None:
+        self.n = n
+        self.owners: list[np.ndarray] = []
+        self.rows: list[np.ndarray] = []
+
+    def add(self, owners: np.ndarray, rows: np.ndarray) -> None:
+        """Adds ``rows [m, 3]``, row i belonging to episode ``owners[i]``."""
+        self.owners.append(owners)
+        self.rows.append(rows)
+
+    def split(self) -> list[np.ndarray]:
+        """One ``[m_e, 3]`` array per episode (``[0, 3]`` for one without rows)."""
+        if not self.rows:
+            return [np.zeros((0, 3)) for _ in range(self.n)]
+        owners, rows = np.concatenate(self.owners), np.concatenate(self.rows)
+        order = np.argsort(owners, kind="stable")
+        counts = np.bincount(owners, minlength=self.n)
+        return np.split(rows[order], np.cumsum(counts)[:-1])
+
+
+def pad_references(references: Sequence[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    """``(float64 [n, 3, Lmax], lengths [n])``: the ``[L_e, 3]`` references as coordinate rows (x, y, z), each
+    padded with its last point."""
+    lengths = np.array([len(r) for r in references])
+    padded = np.empty((len(references), 3, lengths.max()))
+    for e, ref in enumerate(references):
+        padded[e, :, : len(ref)], padded[e, :, len(ref) :] = ref.T, ref[-1][:, None]
+    return padded, lengths
+
+
+def progress_along(
+    reference: np.ndarray, rows: np.ndarray, progress: np.ndarray, positions: np.ndarray
+) -> np.ndarray:
+    """``[b]``: for the padded references ``rows [b]`` of ``reference [n, 3, Lmax]`` (as
+    :func:`pad_references`), the first index from ``progress [b]`` on of the point nearest to each of
+    ``positions [b, 3]``; padding repeats the last point, so it is never first. Distances are
+    ``sqrt((dx² + dy²) + dz²)``, the same floats as ``np.linalg.norm(..., axis=-1)``."""
+    delta = reference[rows]
+    delta -= positions[:, :, None]
+    delta *= delta
+    dist = delta[:, 0] + delta[:, 1]
+    dist += delta[:, 2]
+    np.sqrt(dist, out=dist)
+    np.copyto(dist, np.inf, where=np.arange(reference.shape[2]) < progress[:, None])
+    return np.argmin(dist, axis=1)
+
+
+def reference_waypoints(
+    reference: np.ndarray, lengths: np.ndarray, rows: np.ndarray, index: np.ndarray, horizon: int
+) -> np.ndarray:
+    """World ``[b, horizon, 3]``: the points after ``index [b]`` of the padded references ``rows [b]`` of
+    ``reference [n, 3, Lmax]`` (as :func:`pad_references`), the last true point (``lengths - 1``) repeated
+    past the end."""
+    idx = np.minimum(index[:, None] + 1 + np.arange(horizon), lengths[rows, None] - 1)  # [b, horizon]
+    return reference[rows[:, None], :, idx]
+
+
+def end_reasons(hit: np.ndarray, seen: np.ndarray, moved: np.ndarray, growing: np.ndarray) -> np.ndarray:
+    """``[b]`` end-reason codes after a step (:data:`RUNNING` or an index into :data:`END_REASONS`), by
+    priority: collision (``hit``), stop (target ``seen``), stuck (``moved`` metres < STUCK_DISTANCE),
+    diverging (``growing`` steps >= DIVERGING_STEPS)."""
+    return np.select(
+        [hit, seen, moved < STUCK_DISTANCE, growing >= DIVERGING_STEPS],
+        [END_REASONS.index(r) for r in ("collision", "stop", "stuck", "diverging")],
+        RUNNING,
+    )
