@@ -6,6 +6,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from dynfly.compiled import lookup_uint8
 from dynfly.data import schema
 from dynfly.data.text import numbers, tokenize
 from dynfly.geometry import quat_to_yaw, world_to_body, wrap_angle
@@ -80,6 +81,12 @@ def instruction_features(
     return tokenize(text, length, vocab), numbers(text, schema.INSTRUCTION_NUMBERS_K)
 
 
+#: metres of every uint8 depth value: the current views divide in float32, the history views in float64 and then
+#: round to float32 (lookup tables give the same floats as those divisions, at a fraction of their cost).
+_VIEW_METRES = np.arange(256, dtype=np.float32) / np.float32(schema.DEPTH_UINT8_SCALE)
+_HISTORY_METRES = (np.arange(256) / schema.DEPTH_UINT8_SCALE).astype(np.float32)
+
+
 def history_mask(past_count: np.ndarray, history: int) -> np.ndarray:
     """``bool [B, history]``: which entries of right-aligned history buffers hold one of the
     ``past_count [B]`` most recent past frames (the last ``min(past_count, history)`` entries)."""
@@ -117,13 +124,14 @@ def make_observations(
     mask = history_mask(past_count, history)
     body = world_to_body(past_positions, positions, quats)  # [B, history, 3]
     hist = np.where(mask[..., None], body, 0).astype(np.float32)
-    hist_depth = np.zeros((len(positions), history, *depth_u8.shape[1:]), np.float32)
-    if past_depth_u8 is not None:
-        # uint8 / float divides in float64, then rounds to float32 (the current views divide in float32)
-        np.divide(past_depth_u8, schema.DEPTH_UINT8_SCALE, out=hist_depth, where=mask[..., None, None, None])
+    if past_depth_u8 is None:
+        hist_depth = np.zeros((len(positions), history, *depth_u8.shape[1:]), np.float32)
+    else:
+        hist_depth = lookup_uint8(_HISTORY_METRES, past_depth_u8)
+        hist_depth[~mask] = 0.0
     values, flags = instruction_numbers
     return {
-        schema.DEPTH: depth_u8.astype(np.float32) / schema.DEPTH_UINT8_SCALE,
+        schema.DEPTH: lookup_uint8(_VIEW_METRES, depth_u8),
         schema.SEMANTIC: semantic.astype(np.int64),
         schema.HISTORY: hist,
         schema.HISTORY_MASK: mask,

@@ -16,6 +16,7 @@ from dynfly.compiled import njit_cached
 
 MISS = -1
 GROUND = -2
+_NO_SLOT, _GROUND_SLOT = -1, -2  # per-ray state of the slab loop: no hit yet / the ground; >= 0: a candidate
 _EPS = 1e-9
 
 
@@ -64,13 +65,18 @@ def cast_rays(
     n_rays = dirs.shape[1]
     eps, zero, one = np.float32(_EPS), np.float32(0.0), np.float32(1.0)
     inf = np.float32(np.inf)
+    ground32, t_max32 = np.float32(ground), np.float32(t_max)
     for a in range(3):
         for r in range(n_rays):
             d = dirs[a, r]
             inv[a, r] = one / (eps if abs(d) < eps else d)
-    for r in range(n_rays):
-        best[r] = inf
-        slot[r] = -1
+    for r in range(n_rays):  # the ground is the first candidate; a box as close takes its place
+        dz = dirs[2, r]
+        t_g = max((ground32 - oz) / dz, zero) if dz > eps else inf
+        t_g = zero if oz >= ground32 else t_g  # starts at / below the ground
+        on_ground = use_ground & (t_g < inf)
+        best[r] = t_g if on_ground else inf
+        slot[r] = _GROUND_SLOT if on_ground else _NO_SLOT
     inv_x, inv_y, inv_z = inv[0], inv[1], inv[2]
     for j in range(k):
         lx, ly, lz, hx, hy, hz = rel[j, 0], rel[j, 1], rel[j, 2], rel[j, 3], rel[j, 4], rel[j, 5]
@@ -83,26 +89,16 @@ def cast_rays(
             t1, t2 = lz * inv_z[r], hz * inv_z[r]
             near, far = max(near, min(t1, t2)), min(far, max(t1, t2))
             near = max(near, zero)
-            closer = (far >= near) & (near < best[r])
-            best[r] = near if closer else best[r]
-            slot[r] = jj if closer else slot[r]
-    ground32, t_max32 = np.float32(ground), np.float32(t_max)
+            b, s = best[r], slot[r]
+            closer = (far >= near) & ((near < b) | ((near == b) & (s == _GROUND_SLOT)))
+            best[r] = near if closer else b
+            slot[r] = jj if closer else s
     for r in range(n_rays):
-        t = best[r]
-        idx = MISS if slot[r] < 0 else members[slot[r]]
-        if use_ground:
-            dz = dirs[2, r]
-            if oz >= ground32:
-                t_g = zero  # starts at / below the ground
-            elif dz > eps:
-                t_g = max((ground32 - oz) / dz, zero)
-            else:
-                t_g = inf
-            if t_g < t:
-                t, idx = t_g, GROUND
-        if t > t_max32:
-            t, idx = inf, MISS
-        t_out[r], idx_out[r] = t, idx
+        s = slot[r]
+        idx = members[max(s, 0)] if s >= 0 else (GROUND if s == _GROUND_SLOT else MISS)
+        beyond = best[r] > t_max32
+        t_out[r] = inf if beyond else best[r]
+        idx_out[r] = MISS if beyond else idx
 
 
 @njit_cached()
@@ -163,6 +159,46 @@ def first_hits(
     return t, idx
 
 
+@njit_cached()
+def _segment_kernel(starts, ends, boxes, ground, t_out, idx_out):  # pragma: no cover - compiled
+    """First hits ``t_out [N]`` (fraction along the segment) / ``idx_out [N]`` of the segments ``starts ->
+    ends [N, 3]`` (float32) among ``boxes [M, 6]`` and the ground ``z = ground``; a box is tested when its
+    distance to the segment's midpoint is within half the segment's length (+ 1 mm)."""
+    n_boxes = boxes.shape[0]
+    half, slack = np.float32(0.5), np.float32(1e-3)
+    candidates = np.empty(n_boxes, np.bool_)
+    rel, members = np.empty((n_boxes, 6), np.float32), np.empty(n_boxes, np.int64)
+    d = np.empty((3, 1), np.float32)
+    inv, best, slot = np.empty((3, 1), np.float32), np.empty(1, np.float32), np.empty(1, np.int32)
+    for i in range(starts.shape[0]):
+        for a in range(3):
+            d[a, 0] = ends[i, a] - starts[i, a]
+        mx, my = half * (starts[i, 0] + ends[i, 0]), half * (starts[i, 1] + ends[i, 1])
+        mz = half * (starts[i, 2] + ends[i, 2])
+        reach = half * np.sqrt(d[0, 0] * d[0, 0] + d[1, 0] * d[1, 0] + d[2, 0] * d[2, 0]) + slack
+        for m in range(n_boxes):
+            gx = max(max(boxes[m, 0] - mx, mx - boxes[m, 3]), np.float32(0.0))
+            gy = max(max(boxes[m, 1] - my, my - boxes[m, 4]), np.float32(0.0))
+            gz = max(max(boxes[m, 2] - mz, mz - boxes[m, 5]), np.float32(0.0))
+            candidates[m] = gx * gx + gy * gy + gz * gz <= reach * reach
+        k = gather_candidates(boxes, candidates, starts[i, 0], starts[i, 1], starts[i, 2], rel, members)
+        cast_rays(
+            starts[i, 2],
+            d,
+            rel,
+            members,
+            k,
+            1.0,
+            ground,
+            True,
+            inv,
+            best,
+            slot,
+            t_out[i : i + 1],
+            idx_out[i : i + 1],
+        )
+
+
 def segment_collisions(
     starts: np.ndarray,
     ends: np.ndarray,
@@ -175,14 +211,11 @@ def segment_collisions(
     Returns ``fraction [N]`` float64 in ``[0, 1]`` along the segment (inf: no collision) and ``index [N]``
     (box row, GROUND, MISS).
     """
-    a, b = np.asarray(starts, np.float32), np.asarray(ends, np.float32)
-    if len(a) == 0:
-        return np.zeros(0), np.zeros(0, np.int64)
+    a = np.ascontiguousarray(starts, np.float32).reshape(-1, 3)
+    b = np.ascontiguousarray(ends, np.float32).reshape(-1, 3)
     grown = np.asarray(boxes, np.float32).reshape(-1, 6) + np.float32(radius) * np.array(
         [-1, -1, -1, 1, 1, 1], np.float32
     )
-    d = b - a
-    mid = np.float32(0.5) * (a + b)
-    candidates = cull_sphere(mid, np.float32(0.5) * np.linalg.norm(d, axis=-1) + np.float32(1e-3), grown)
-    t, idx = first_hits(a, d[:, None, :], grown, candidates, t_max=1.0, ground=-radius)
-    return t[:, 0].astype(np.float64), idx[:, 0]
+    t, idx = np.empty(len(a), np.float32), np.empty(len(a), np.int64)
+    _segment_kernel(a, b, np.ascontiguousarray(grown), -float(radius), t, idx)
+    return t.astype(np.float64), idx

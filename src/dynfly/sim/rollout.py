@@ -15,6 +15,7 @@ from collections.abc import Callable, Mapping, Sequence
 import numpy as np
 import torch
 
+from dynfly.compiled import njit_cached
 from dynfly.data import schema
 from dynfly.data.episode import Episode, instruction_features, make_observations
 from dynfly.geometry import body_to_world, quat_to_yaw, world_to_body, yaw_to_quat
@@ -416,14 +417,22 @@ def progress_along(
     :func:`pad_references`), the first index from ``progress [b]`` on of the point nearest to each of
     ``positions [b, 3]``; padding repeats the last point, so it is never first. Distances are
     ``sqrt((dx² + dy²) + dz²)``, the same floats as ``np.linalg.norm(..., axis=-1)``."""
-    delta = reference[rows]
-    delta -= positions[:, :, None]
-    delta *= delta
-    dist = delta[:, 0] + delta[:, 1]
-    dist += delta[:, 2]
-    np.sqrt(dist, out=dist)
-    np.copyto(dist, np.inf, where=np.arange(reference.shape[2]) < progress[:, None])
-    return np.argmin(dist, axis=1)
+    out = np.empty(len(rows), np.int64)
+    _progress_kernel(reference, rows.astype(np.int64), progress.astype(np.int64), positions, out)
+    return out
+
+
+@njit_cached()
+def _progress_kernel(reference, rows, progress, positions, out):  # pragma: no cover - compiled
+    for i in range(rows.shape[0]):
+        ref = reference[rows[i]]
+        best, best_j = np.inf, progress[i]
+        for j in range(progress[i], ref.shape[1]):
+            dx, dy, dz = ref[0, j] - positions[i, 0], ref[1, j] - positions[i, 1], ref[2, j] - positions[i, 2]
+            dist = np.sqrt((dx * dx + dy * dy) + dz * dz)
+            if dist < best:
+                best, best_j = dist, j
+        out[i] = best_j
 
 
 def reference_waypoints(
