@@ -7,17 +7,17 @@ run takes ``lockstep_episodes`` episodes (the world's episodes repeated to reach
 steps; the tiny ``debug=fast`` sizes under ``--smoke``) on every batch, as a real evaluation does, and flies the
 expert's waypoints nudged by 1% of its output, so every episode lasts as long as a competent policy's whatever the
 (untrained) weights. A second row flies the expert policy alone, which measures the loop itself (rendering,
-observation assembly, flight, bookkeeping) without the model. Target: lockstep >= 20x per episode-step.
+observation assembly, flight, bookkeeping) without the model. Rates are medians over repeated rollouts after a
+warm-up one. Target: lockstep >= 20x per episode-step.
 """
 
 from __future__ import annotations
-
-import time
 
 import torch
 
 from dynfly.bench.report import Row, speedup_row
 from dynfly.bench.settings import BenchSettings
+from dynfly.bench.timing import measure
 
 SECTION = "5 closed loop"
 TARGET = 20.0
@@ -42,19 +42,26 @@ class NudgedExpertPolicy:
         return batch[schema.WAYPOINTS].float() + 0.01 * self.module.plan(batch).float()
 
 
-def _episode_steps_per_s(world, policy, episodes, batch_size: int, s: BenchSettings) -> tuple[float, int]:
-    start = time.perf_counter()
-    logs = world.rollout(
-        policy,
-        episodes,
-        max_steps=s.rollout_max_steps,
-        batch_size=batch_size,
-        horizon=s.horizon,
-        progress=False,
-    )
-    seconds = time.perf_counter() - start
-    steps = int(sum(log.steps for log in logs))
-    return steps / seconds, steps
+def _episode_steps_per_s(
+    world, policy, episodes, batch_size: int, s: BenchSettings, repeats: int
+) -> tuple[float, int]:
+    """Median episode-steps per second over ``repeats`` rollouts (after one warm-up), and the steps of one."""
+    steps = 0
+
+    def fly() -> None:
+        nonlocal steps
+        logs = world.rollout(
+            policy,
+            episodes,
+            max_steps=s.rollout_max_steps,
+            batch_size=batch_size,
+            horizon=s.horizon,
+            progress=False,
+        )
+        steps = int(sum(log.steps for log in logs))
+
+    timing = measure(fly, repeats=repeats, warmup=1, number=1)
+    return steps / timing.seconds, steps
 
 
 def run(s: BenchSettings) -> list[Row]:
@@ -74,9 +81,10 @@ def run(s: BenchSettings) -> list[Row]:
     }
     rows = []
     for label, policy in policies.items():
-        _episode_steps_per_s(world, policy, single[:1], 1, s)  # warm-up (caches, allocator)
-        rate_single, steps_single = _episode_steps_per_s(world, policy, single, 1, s)
-        rate_lock, steps_lock = _episode_steps_per_s(world, policy, lockstep, s.lockstep_episodes, s)
+        rate_single, steps_single = _episode_steps_per_s(world, policy, single, 1, s, s.repeats)
+        rate_lock, steps_lock = _episode_steps_per_s(
+            world, policy, lockstep, s.lockstep_episodes, s, max(2, s.repeats // 2)
+        )
         rows.append(
             speedup_row(
                 SECTION,
