@@ -17,7 +17,7 @@ from dynfly.sim.city import generate_city
 from dynfly.sim.detector import target_visible
 from dynfly.sim.episodes import IMAGE_EVERY, sample_episode
 from dynfly.sim.planner import Planner, astar, chaikin, chord_walk, resample, slope_envelope
-from dynfly.sim.raycast import as_tensor, box_distance
+from dynfly.sim.raycast import box_distance
 
 
 def grid_cost(free: np.ndarray, a: tuple[int, int], b: tuple[int, int]) -> float:
@@ -97,7 +97,7 @@ def test_planned_paths_are_metre_spaced_clear_and_end_at_the_stop(planned):
         steps = np.linalg.norm(np.diff(e.reference, axis=0), axis=1)
         np.testing.assert_allclose(steps, 1.0, atol=1e-6)  # exact 1 m log frames (trimmed at a frame)
         assert 50.0 <= e.length <= 250.0
-        clearance = box_distance(as_tensor(e.reference), as_tensor(city.boxes)).min().item()
+        clearance = float(box_distance(e.reference, city.boxes).min())
         assert clearance >= 0.5  # never closer than the drone radius to any box
         assert (e.reference[:, 2] < -1.0).all()  # above the ground
         end_dist = np.linalg.norm(e.reference[-1] - e.target_position)

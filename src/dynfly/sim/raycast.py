@@ -10,7 +10,6 @@ Hit indices: a box row ``>= 0``, :data:`GROUND`, or :data:`MISS`.
 from __future__ import annotations
 
 import numpy as np
-import torch
 
 from dynfly.compiled import njit_cached
 
@@ -20,23 +19,21 @@ _NO_SLOT, _GROUND_SLOT = -1, -2  # per-ray state of the slab loop: no hit yet / 
 _EPS = 1e-9
 
 
-def as_tensor(x: np.ndarray | torch.Tensor, dtype: torch.dtype = torch.float32) -> torch.Tensor:
-    return x.to(dtype) if isinstance(x, torch.Tensor) else torch.as_tensor(np.asarray(x), dtype=dtype)
+def box_gaps(points: np.ndarray, boxes: np.ndarray) -> np.ndarray:
+    """``[C, M, 3]`` float32 per-axis gap from each point ``[C, 3]`` to each box ``[M, 6]`` (0 where inside)."""
+    p = np.asarray(points, np.float32)[:, None, :]
+    b = np.asarray(boxes, np.float32).reshape(-1, 6)[None]
+    return np.maximum(np.maximum(b[..., :3] - p, p - b[..., 3:]), np.float32(0.0))
 
 
-def box_distance(points: torch.Tensor, boxes: torch.Tensor) -> torch.Tensor:
+def box_distance(points: np.ndarray, boxes: np.ndarray) -> np.ndarray:
     """``[C, M]`` Euclidean distance from each point ``[C, 3]`` to each box ``[M, 6]`` (0 inside)."""
-    lo, hi = boxes[None, :, :3], boxes[None, :, 3:]
-    p = points[:, None, :]
-    gap = torch.clamp(torch.maximum(lo - p, p - hi), min=0.0)
-    return gap.norm(dim=-1)
+    return np.linalg.norm(box_gaps(points, boxes), axis=-1)
 
 
 def cull_sphere(points: np.ndarray, radius: np.ndarray | float, boxes: np.ndarray) -> np.ndarray:
     """Bool ``[C, M]``: the boxes within ``radius`` (scalar or ``[C]``) of each point ``[C, 3]`` (float32)."""
-    p = np.asarray(points, np.float32)[:, None, :]
-    b = np.asarray(boxes, np.float32)[None]
-    gap = np.maximum(np.maximum(b[..., :3] - p, p - b[..., 3:]), np.float32(0.0))
+    gap = box_gaps(points, boxes)
     radius = np.asarray(radius, np.float32)
     return np.einsum("cmk,cmk->cm", gap, gap) <= (radius[:, None] if radius.ndim == 1 else radius) ** 2
 
