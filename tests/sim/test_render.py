@@ -93,3 +93,22 @@ def test_batched_renderer_matches_brute_force(seed):
         depth, sem = brute_force(pos[p], quat[p], city.boxes, city.semantic, 6)
         np.testing.assert_allclose(views.depth[p].reshape(5, -1), depth, rtol=1e-4, atol=1e-3)
         assert (views.semantic[p].reshape(5, -1) == sem).mean() > 0.995  # ties at box edges may differ
+
+
+def test_rendering_does_not_depend_on_the_thread_count():
+    import torch
+
+    city = generate_city("T", 200.0, [3, 7])
+    rng = np.random.default_rng(3)
+    pos = np.column_stack([rng.uniform(20, 180, 7), rng.uniform(20, 180, 7), -rng.uniform(3, 30, 7)])
+    quat = yaw_to_quat(rng.uniform(-np.pi, np.pi, 7))
+    before = torch.get_num_threads()
+    try:
+        views = {}
+        for threads in (1, 2):
+            torch.set_num_threads(threads)
+            views[threads] = Renderer(8).render(pos, quat, city.boxes, city.semantic)
+    finally:
+        torch.set_num_threads(before)
+    for field in ("depth", "semantic", "hit"):
+        np.testing.assert_array_equal(getattr(views[1], field), getattr(views[2], field))
