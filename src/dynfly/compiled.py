@@ -10,29 +10,16 @@ import numba
 import numpy as np
 
 
-def njit_cached(
-    fastmath: bool | set[str] = False, parallel: bool = False
-) -> Callable[[Callable[..., Any]], Callable[..., Any]]:
-    """``numba.njit(cache=True, nogil=True)``; where numba finds no writable cache directory, compiled per process.
-    ``parallel``: ``numba.prange`` loops run on :func:`use_threads`'s thread count."""
+def njit_cached(fastmath: bool | set[str] = False) -> Callable[[Callable[..., Any]], Callable[..., Any]]:
+    """``numba.njit(cache=True, nogil=True)``; where numba finds no writable cache directory, compiled per process."""
 
     def wrap(fn: Callable[..., Any]) -> Callable[..., Any]:
         try:
-            return numba.njit(cache=True, nogil=True, fastmath=fastmath, parallel=parallel)(fn)
+            return numba.njit(cache=True, nogil=True, fastmath=fastmath)(fn)
         except RuntimeError:  # no writable cache location next to the source
-            return numba.njit(cache=False, nogil=True, fastmath=fastmath, parallel=parallel)(fn)
+            return numba.njit(cache=False, nogil=True, fastmath=fastmath)(fn)
 
     return wrap
-
-
-def use_threads() -> int:
-    """Sets the compiled kernels' thread count to torch's intra-op thread count (``torch.set_num_threads``,
-    ``--threads`` of the bench), capped at numba's pool size, and returns it."""
-    import torch
-
-    threads = max(1, min(torch.get_num_threads(), numba.config.NUMBA_NUM_THREADS))
-    numba.set_num_threads(threads)
-    return threads
 
 
 @njit_cached()

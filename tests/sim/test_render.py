@@ -95,20 +95,24 @@ def test_batched_renderer_matches_brute_force(seed):
         assert (views.semantic[p].reshape(5, -1) == sem).mean() > 0.995  # ties at box edges may differ
 
 
-def test_rendering_does_not_depend_on_the_thread_count():
+def _render_in_child(args):
     import torch
 
-    city = generate_city("T", 200.0, [3, 7])
-    rng = np.random.default_rng(3)
-    pos = np.column_stack([rng.uniform(20, 180, 7), rng.uniform(20, 180, 7), -rng.uniform(3, 30, 7)])
-    quat = yaw_to_quat(rng.uniform(-np.pi, np.pi, 7))
-    before = torch.get_num_threads()
-    try:
-        views = {}
-        for threads in (1, 2):
-            torch.set_num_threads(threads)
-            views[threads] = Renderer(8).render(pos, quat, city.boxes, city.semantic)
-    finally:
-        torch.set_num_threads(before)
-    for field in ("depth", "semantic", "hit"):
-        np.testing.assert_array_equal(getattr(views[1], field), getattr(views[2], field))
+    torch.set_num_threads(1)  # as DataLoader workers do: GNU OpenMP's pool does not survive a fork
+    pos, quat, boxes, classes = args
+    return Renderer(8).render(pos, quat, boxes, classes).depth
+
+
+def test_rendering_works_in_a_process_forked_after_rendering():
+    """DataLoader workers and multiprocessing pools fork: the renderer (and torch) must keep working there."""
+    import multiprocessing
+
+    city = generate_city("T", 200.0, [4, 7])
+    pos = np.array([[50.0, 60.0, -10.0], [120.0, 80.0, -25.0]])
+    quat = yaw_to_quat(np.array([0.3, -2.0]))
+    here = (
+        Renderer(8).render(pos, quat, city.boxes, city.semantic).depth
+    )  # compiled kernels loaded in the parent
+    with multiprocessing.get_context("fork").Pool(1) as pool:
+        there = pool.map(_render_in_child, [(pos, quat, city.boxes, city.semantic)])[0]
+    np.testing.assert_array_equal(here, there)

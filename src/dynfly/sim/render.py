@@ -20,11 +20,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import numba
 import numpy as np
 import torch
 
-from dynfly.compiled import njit_cached, use_threads
+from dynfly.compiled import njit_cached
 from dynfly.data import schema
 from dynfly.geometry import quat_to_matrix
 from dynfly.sim.raycast import GROUND, MISS, cast_rays, gather_candidates
@@ -77,16 +76,15 @@ def in_frustum(rel_centre, radius, axes, far, out):  # pragma: no cover - compil
         out[m] = (reach >= abs(right)) & (reach >= abs(down)) & (fwd >= -radius[m]) & (fwd - radius[m] <= far)
 
 
-@njit_cached(parallel=True)
+@njit_cached()
 def _render_kernel(
     positions, rotations, view_axes, view_dirs, planar, boxes, classes, far, depth, semantic, hit
 ):  # pragma: no cover - compiled
     """Fills ``depth [P, V, R]`` (planar metres, ``far`` where nothing is closer), ``semantic [P, V, R]`` uint8
     and ``hit [P, V, R]`` (box row, GROUND, MISS) of the poses ``positions [P, 3]`` / ``rotations [P, 3, 3]``
     (body -> world) among ``boxes [M, 6]`` of classes ``classes [M]``; ``view_axes [V, 3, 3]`` and ``view_dirs
-    [V, 3, R]`` in the body frame, ``planar [V, R]`` the rays' cosines to their camera axis; ground at z = 0.
-    The P * V cameras are independent and spread over the threads."""
-    n_boxes, n_views, n_rays = boxes.shape[0], view_axes.shape[0], view_dirs.shape[2]
+    [V, 3, R]`` in the body frame, ``planar [V, R]`` the rays' cosines to their camera axis; ground at z = 0."""
+    n_boxes, n_rays = boxes.shape[0], view_dirs.shape[2]
     centre = np.empty((n_boxes, 3), np.float32)
     radius = np.empty(n_boxes, np.float32)
     for m in range(n_boxes):
@@ -94,47 +92,51 @@ def _render_kernel(
         radius[m] = np.float32(0.5) * np.sqrt(dx * dx + dy * dy + dz * dz)
         for a in range(3):
             centre[m, a] = np.float32(0.5) * (boxes[m, a] + boxes[m, a + 3])
+    rel_centre = np.empty((n_boxes, 3), np.float32)
+    candidates = np.empty(n_boxes, np.bool_)
+    rel, members = np.empty((n_boxes, 6), np.float32), np.empty(n_boxes, np.int64)
+    axes, dirs = np.empty((3, 3), np.float32), np.empty((3, n_rays), np.float32)
+    inv, best, slot = (
+        np.empty((3, n_rays), np.float32),
+        np.empty(n_rays, np.float32),
+        np.empty(n_rays, np.int32),
+    )
+    t, idx = np.empty(n_rays, np.float32), np.empty(n_rays, np.int64)
     far32 = np.float32(far)
-    for camera in numba.prange(positions.shape[0] * n_views):
-        p, v = camera // n_views, camera % n_views
-        rel_centre = np.empty((n_boxes, 3), np.float32)
-        candidates = np.empty(n_boxes, np.bool_)
-        rel, members = np.empty((n_boxes, 6), np.float32), np.empty(n_boxes, np.int64)
-        axes, dirs = np.empty((3, 3), np.float32), np.empty((3, n_rays), np.float32)
-        inv, best = np.empty((3, n_rays), np.float32), np.empty(n_rays, np.float32)
-        slot, t, idx = np.empty(n_rays, np.int32), np.empty(n_rays, np.float32), np.empty(n_rays, np.int64)
+    for p in range(positions.shape[0]):
         ox, oy, oz = positions[p, 0], positions[p, 1], positions[p, 2]
         rot = rotations[p]
         for m in range(n_boxes):
             for a in range(3):
                 rel_centre[m, a] = centre[m, a] - positions[p, a]
-        for a in range(3):  # world axes of the view: axes[a, j] = sum_b view_axes[v, a, b] * rot[j, b]
+        for v in range(view_axes.shape[0]):
+            for a in range(3):  # world axes of the view: axes[a, j] = sum_b view_axes[v, a, b] * rot[j, b]
+                for j in range(3):
+                    axes[a, j] = (
+                        view_axes[v, a, 0] * rot[j, 0]
+                        + view_axes[v, a, 1] * rot[j, 1]
+                        + view_axes[v, a, 2] * rot[j, 2]
+                    )
             for j in range(3):
-                axes[a, j] = (
-                    view_axes[v, a, 0] * rot[j, 0]
-                    + view_axes[v, a, 1] * rot[j, 1]
-                    + view_axes[v, a, 2] * rot[j, 2]
-                )
-        for j in range(3):
+                for r in range(n_rays):
+                    dirs[j, r] = (
+                        view_dirs[v, 0, r] * rot[j, 0]
+                        + view_dirs[v, 1, r] * rot[j, 1]
+                        + view_dirs[v, 2, r] * rot[j, 2]
+                    )
+            in_frustum(rel_centre, radius, axes, far32, candidates)
+            k = gather_candidates(boxes, candidates, ox, oy, oz, rel, members)
+            cast_rays(oz, dirs, rel, members, k, np.inf, 0.0, True, inv, best, slot, t, idx)
             for r in range(n_rays):
-                dirs[j, r] = (
-                    view_dirs[v, 0, r] * rot[j, 0]
-                    + view_dirs[v, 1, r] * rot[j, 1]
-                    + view_dirs[v, 2, r] * rot[j, 2]
-                )
-        in_frustum(rel_centre, radius, axes, far32, candidates)
-        k = gather_candidates(boxes, candidates, ox, oy, oz, rel, members)
-        cast_rays(oz, dirs, rel, members, k, np.inf, 0.0, True, inv, best, slot, t, idx)
-        for r in range(n_rays):
-            z = t[r] * planar[v, r]
-            if z <= far32:
-                depth[p, v, r], hit[p, v, r] = z, idx[r]
-                if idx[r] >= 0:
-                    semantic[p, v, r] = classes[idx[r]]
+                z = t[r] * planar[v, r]
+                if z <= far32:
+                    depth[p, v, r], hit[p, v, r] = z, idx[r]
+                    if idx[r] >= 0:
+                        semantic[p, v, r] = classes[idx[r]]
+                    else:
+                        semantic[p, v, r] = SEMANTIC_GROUND if idx[r] == GROUND else 0
                 else:
-                    semantic[p, v, r] = SEMANTIC_GROUND if idx[r] == GROUND else 0
-            else:
-                depth[p, v, r], semantic[p, v, r], hit[p, v, r] = far32, SEMANTIC_NONE, MISS
+                    depth[p, v, r], semantic[p, v, r], hit[p, v, r] = far32, SEMANTIC_NONE, MISS
 
 
 @dataclass
@@ -185,7 +187,6 @@ class Renderer:
         rot = quat_to_matrix(np.asarray(quats, np.float64)).astype(np.float32)  # [P, 3, 3] body -> world
         boxes = np.ascontiguousarray(boxes, np.float32).reshape(-1, 6)
         classes = np.ascontiguousarray(semantic, np.uint8).reshape(-1)
-        use_threads()
         _render_kernel(
             np.ascontiguousarray(positions, np.float32).reshape(-1, 3),
             rot,
