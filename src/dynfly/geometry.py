@@ -14,11 +14,18 @@ import torch
 Array = np.ndarray | torch.Tensor
 
 
-# The rotation's 9 entries, row-major, from the products p = (u u^T).ravel() of the unit quaternion
-# u = [x, y, z, w]: 1 - 2 * (p[_FIRST] + _SIGN * p[_SECOND]) on the diagonal, 2 * (same) off it.
-_FIRST = np.array([5, 4, 2, 4, 0, 9, 2, 9, 0])
-_SECOND = np.array([10, 11, 7, 11, 10, 3, 7, 3, 5])
-_SIGN = np.array([1.0, -1.0, 1.0, 1.0, 1.0, -1.0, -1.0, 1.0, 1.0])
+# The rotation's entries, row-major, as the textbook formula of the unit quaternion u = [x, y, z, w]: each combines
+# two products u_a u_b + sign * u_c u_d, as 1 - 2 (...) on the diagonal and 2 (...) off it.
+_X, _Y, _Z, _W = range(4)
+_ENTRIES = (
+    ((_Y, _Y), (_Z, _Z), 1.0), ((_X, _Y), (_Z, _W), -1.0), ((_X, _Z), (_Y, _W), 1.0),
+    ((_X, _Y), (_Z, _W), 1.0), ((_X, _X), (_Z, _Z), 1.0), ((_Y, _Z), (_X, _W), -1.0),
+    ((_X, _Z), (_Y, _W), -1.0), ((_Y, _Z), (_X, _W), 1.0), ((_X, _X), (_Y, _Y), 1.0),
+)  # fmt: skip
+# indices into the 16 products (u u^T).ravel()
+_FIRST = np.array([4 * a + b for (a, b), _, _ in _ENTRIES])
+_SECOND = np.array([4 * c + d for _, (c, d), _ in _ENTRIES])
+_SIGN = np.array([sign for _, _, sign in _ENTRIES])
 _DIAGONAL = np.eye(3, dtype=bool).ravel()
 
 
