@@ -90,3 +90,33 @@ def test_packs_are_dropped_by_copies_and_moves_and_skipped_while_tracing() -> No
 
     torch.jit.trace(probe, (torch.randn(2, 3),), check_trace=False)
     assert seen == [True]
+
+
+@needs_onednn
+@pytest.mark.parametrize(
+    ("in_dim", "out_dim", "dtype", "transposed", "atol"),
+    [
+        (128, 512, torch.float32, True, 1e-5),  # small float32: MKL addmm on the transposed weight
+        (512, 2048, torch.float32, False, 1e-4),  # large float32: oneDNN's packed layout
+        (128, 512, torch.bfloat16, False, 0.1),  # bf16: oneDNN (AMX where present)
+    ],
+)
+def test_packed_linear_equals_the_layer_with_gelu_and_residual(
+    in_dim, out_dim, dtype, transposed, atol
+) -> None:
+    import torch.nn.functional as F
+
+    from dynfly.heads.layers import PackedLinear
+
+    torch.manual_seed(0)
+    layer = torch.nn.Linear(in_dim, out_dim).to(dtype)
+    packed = PackedLinear(layer, rows_hint=8)
+    assert packed.transposed is transposed
+    x, residual = torch.randn(8, in_dim).to(dtype), torch.randn(8, out_dim).to(dtype)
+    with torch.no_grad():
+        plain = layer(x).float()
+        torch.testing.assert_close(packed(x).float(), plain, atol=atol, rtol=0)
+        torch.testing.assert_close(packed(x, "gelu").float(), F.gelu(plain), atol=atol, rtol=0)
+        torch.testing.assert_close(
+            packed.add(x, residual).float(), plain + residual.float(), atol=atol, rtol=0
+        )

@@ -89,12 +89,19 @@ def onednn_linear_available() -> bool:
     return torch.backends.mkldnn.is_available() and hasattr(torch.ops.mkldnn, "_linear_pointwise")
 
 
-class PackedLinear:
-    """An inference-only snapshot of an ``nn.Linear`` for the CPU: the weight ``[out, in]`` reordered once into
-    oneDNN's blocked layout (no per-call transpose or reorder), with GELU or a residual add fused into the product.
+#: float32 layers up to this many weights run as one MKL ``addmm`` on a pre-transposed weight: at batch 1 it beats
+#: oneDNN's packed kernel there (the default ``scale=cpu`` Spline-DiT samples 1.6x faster), while the paper-size
+#: layers stream their weights faster packed (1.3x); the two are even at large batch.
+SMALL_LAYER_WEIGHTS = 1 << 17
 
-    ``rows_hint`` is the row count the layout is tuned for (the batch-1 token count). The snapshot does not follow
-    later updates of the layer: its owner rebuilds it when the weights change.
+
+class PackedLinear:
+    """An inference-only snapshot of an ``nn.Linear`` for the CPU, laid out once for the fastest small-batch
+    product: bf16 and large float32 weights ``[out, in]`` reordered into oneDNN's blocked layout (GELU or a residual
+    add fused into the product), small float32 ones (:data:`SMALL_LAYER_WEIGHTS`) transposed for MKL's ``addmm``.
+
+    ``rows_hint`` is the row count the oneDNN layout is tuned for (the batch-1 token count). The snapshot does not
+    follow later updates of the layer: its owner rebuilds it when the weights change.
     """
 
     def __init__(self, linear: nn.Linear, rows_hint: int) -> None:
@@ -102,15 +109,26 @@ class PackedLinear:
         if weight.device.type != "cpu":
             raise ValueError(f"PackedLinear: oneDNN packing is for CPU weights, got {weight.device}")
         self.in_features, self.out_features = linear.in_features, linear.out_features
-        self.weight = torch.ops.mkldnn._reorder_linear_weight(weight, max(1, rows_hint))
         self.bias = None if linear.bias is None else linear.bias.detach()
+        self.transposed = weight.dtype == torch.float32 and weight.numel() <= SMALL_LAYER_WEIGHTS
+        if self.transposed:
+            self.weight = weight.t().contiguous()  # [in, out]
+            if self.bias is None:
+                self.bias = torch.zeros(self.out_features, dtype=weight.dtype)
+        else:
+            self.weight = torch.ops.mkldnn._reorder_linear_weight(weight, max(1, rows_hint))
 
     def __call__(self, x: Tensor, activation: str = "none") -> Tensor:
         """``activation(x W^T + b)`` for rows ``x`` ``[R, in]``; ``activation`` "none" or "gelu" (erf)."""
+        if self.transposed:
+            out = torch.addmm(self.bias, x, self.weight)
+            return F.gelu(out) if activation == "gelu" else out
         return torch.ops.mkldnn._linear_pointwise(x, self.weight, self.bias, activation, [], "none")
 
     def add(self, x: Tensor, residual: Tensor) -> Tensor:
         """``residual + x W^T + b`` for rows ``x`` ``[R, in]`` and ``residual`` ``[R, out]``."""
+        if self.transposed:
+            return torch.addmm(residual, x, self.weight).add_(self.bias)
         return torch.ops.mkldnn._linear_pointwise.binary(x, residual, self.weight, self.bias, "add")
 
 
