@@ -7,7 +7,7 @@ import math
 import numpy as np
 
 from dynfly.sim.raycast import GROUND, MISS, segment_collisions
-from dynfly.sim.uav import fly, subdivide
+from dynfly.sim.uav import fly, subdivide_segments
 
 WALL = np.array([[20.0, -10.0, -30.0, 22.0, 10.0, 0.0]])
 
@@ -55,7 +55,8 @@ def test_uav_free_flight_yaw_and_hover():
     np.testing.assert_allclose(flight.positions[0], [0.0, 3.0, -7.0])
     np.testing.assert_allclose(flight.yaw[0], np.pi / 2)  # east; the vertical segment keeps it
     assert len(flight.logged[0]) == 3 + 2  # 3 m east in 1 m pieces, no duplicate for the hover, 2 m up
-    assert subdivide(np.zeros(3), np.zeros(3), 1.0).shape == (0, 3)
+    points, counts = subdivide_segments(np.zeros((1, 3)), np.zeros((1, 3)), 1.0)
+    assert points.shape == (0, 3) and counts.tolist() == [0]
 
 
 def _fly_one_by_one(position, yaw, waypoints, frac, idx, spacing):

@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from dynfly.geometry import quat_to_matrix
-from dynfly.sim.raycast import cull_sphere, first_hits
+from dynfly.sim.raycast import segment_collisions
 
 _TOP_INSET = 0.1  # metres under the top face for the second sample point
 
@@ -56,10 +56,6 @@ def target_visible(
     visible = np.zeros(candidate.shape, bool)
     rows, cols = np.nonzero(candidate)
     if len(rows):
-        origins = positions[rows].astype(np.float32)
-        candidates = cull_sphere(origins, dist[rows, cols] + 1e-3, boxes)
-        _, hit = first_hits(
-            origins, rel[rows, cols][:, None, :], boxes, candidates, t_max=1.0 + 1e-6, ground=0.0
-        )
-        visible[rows, cols] = hit[:, 0] == target_index[rows]
+        _, hit = segment_collisions(positions[rows], points[rows, cols], boxes)
+        visible[rows, cols] = hit == target_index[rows]
     return visible.any(axis=1)

@@ -1,9 +1,9 @@
 """Ray / segment tests against axis-aligned boxes and the ground plane ``z = 0`` (NED, z down), compiled.
 
-Boxes are ``[M, 6]`` ``[xmin, ymin, zmin, xmax, ymax, zmax]`` (world, metres). Every test works on a batch of
-origins, each with its own candidate boxes (a bool mask ``[C, M]``) so that far boxes are culled before the slab
-tests; the slab tests run in one compiled kernel over all origins and rays, in float32 with the operation order of
-the textbook slab test (no fused or reassociated arithmetic, so results do not depend on the machine's SIMD width).
+Boxes are ``[M, 6]`` ``[xmin, ymin, zmin, xmax, ymax, zmax]`` (world, metres). Each origin's rays are tested only
+against its candidate boxes (far ones culled first: by frustum in the renderer, by distance for segments); the slab
+tests are compiled, in float32 with the operation order of the textbook slab test (no fused or reassociated
+arithmetic, so results do not depend on the machine's SIMD width).
 Hit indices: a box row ``>= 0``, :data:`GROUND`, or :data:`MISS`.
 """
 
@@ -19,23 +19,12 @@ _NO_SLOT, _GROUND_SLOT = -1, -2  # per-ray state of the slab loop: no hit yet / 
 _EPS = 1e-9
 
 
-def box_gaps(points: np.ndarray, boxes: np.ndarray) -> np.ndarray:
-    """``[C, M, 3]`` float32 per-axis gap from each point ``[C, 3]`` to each box ``[M, 6]`` (0 where inside)."""
-    p = np.asarray(points, np.float32)[:, None, :]
-    b = np.asarray(boxes, np.float32).reshape(-1, 6)[None]
-    return np.maximum(np.maximum(b[..., :3] - p, p - b[..., 3:]), np.float32(0.0))
-
-
 def box_distance(points: np.ndarray, boxes: np.ndarray) -> np.ndarray:
     """``[C, M]`` Euclidean distance from each point ``[C, 3]`` to each box ``[M, 6]`` (0 inside)."""
-    return np.linalg.norm(box_gaps(points, boxes), axis=-1)
-
-
-def cull_sphere(points: np.ndarray, radius: np.ndarray | float, boxes: np.ndarray) -> np.ndarray:
-    """Bool ``[C, M]``: the boxes within ``radius`` (scalar or ``[C]``) of each point ``[C, 3]`` (float32)."""
-    gap = box_gaps(points, boxes)
-    radius = np.asarray(radius, np.float32)
-    return np.einsum("cmk,cmk->cm", gap, gap) <= (radius[:, None] if radius.ndim == 1 else radius) ** 2
+    p = np.asarray(points, np.float32)[:, None, :]
+    b = np.asarray(boxes, np.float32).reshape(-1, 6)[None]
+    gap = np.maximum(np.maximum(b[..., :3] - p, p - b[..., 3:]), np.float32(0.0))
+    return np.linalg.norm(gap, axis=-1)
 
 
 @njit_cached()
@@ -54,11 +43,12 @@ def gather_candidates(boxes, candidates, ox, oy, oz, rel, members):  # pragma: n
 
 @njit_cached()
 def cast_rays(
-    oz, dirs, rel, members, k, t_max, ground, use_ground, inv, best, slot, t_out, idx_out
+    oz, dirs, rel, members, k, t_max, ground, inv, best, slot, t_out, idx_out
 ):  # pragma: no cover - compiled
     """First hits of the rays ``dirs [3, R]`` (float32, world, structure of arrays) from one origin (height
-    ``oz``) among the ``k`` candidate boxes of :func:`gather_candidates`; fills ``t_out [R]`` / ``idx_out [R]``.
-    ``inv [3, R]``, ``best [R]`` float32 and ``slot [R]`` int32 are scratch."""
+    ``oz``) among the ``k`` candidate boxes of :func:`gather_candidates` and the ground plane ``z = ground``,
+    nothing beyond ``t_max``; fills ``t_out [R]`` / ``idx_out [R]``. ``inv [3, R]``, ``best [R]`` float32 and
+    ``slot [R]`` int32 are scratch. A ray starting inside a box hits it at ``t = 0``."""
     n_rays = dirs.shape[1]
     eps, zero, one = np.float32(_EPS), np.float32(0.0), np.float32(1.0)
     inf = np.float32(np.inf)
@@ -71,7 +61,7 @@ def cast_rays(
         dz = dirs[2, r]
         t_g = max((ground32 - oz) / dz, zero) if dz > eps else inf
         t_g = zero if oz >= ground32 else t_g  # starts at / below the ground
-        on_ground = use_ground & (t_g < inf)
+        on_ground = t_g < inf
         best[r] = t_g if on_ground else inf
         slot[r] = _GROUND_SLOT if on_ground else _NO_SLOT
     inv_x, inv_y, inv_z = inv[0], inv[1], inv[2]
@@ -96,64 +86,6 @@ def cast_rays(
         beyond = best[r] > t_max32
         t_out[r] = inf if beyond else best[r]
         idx_out[r] = MISS if beyond else idx
-
-
-@njit_cached()
-def _first_hits_kernel(
-    origins, dirs, boxes, candidates, t_max, ground, use_ground, t_out, idx_out
-):  # pragma: no cover - compiled
-    """Fills ``t_out`` / ``idx_out [C, R]``; ``dirs [C, 3, R]`` float32, the rest as in :func:`first_hits`."""
-    n_rays = dirs.shape[2]
-    rel = np.empty((boxes.shape[0], 6), np.float32)
-    members = np.empty(boxes.shape[0], np.int64)
-    inv, best, slot = (
-        np.empty((3, n_rays), np.float32),
-        np.empty(n_rays, np.float32),
-        np.empty(n_rays, np.int32),
-    )
-    for c in range(dirs.shape[0]):
-        ox, oy, oz = origins[c, 0], origins[c, 1], origins[c, 2]
-        k = gather_candidates(boxes, candidates[c], ox, oy, oz, rel, members)
-        cast_rays(
-            oz, dirs[c], rel, members, k, t_max, ground, use_ground, inv, best, slot, t_out[c], idx_out[c]
-        )
-
-
-def first_hits(
-    origins: np.ndarray,
-    dirs: np.ndarray,
-    boxes: np.ndarray,
-    candidates: np.ndarray,
-    t_max: float = float("inf"),
-    ground: float | None = 0.0,
-) -> tuple[np.ndarray, np.ndarray]:
-    """First intersection along each ray ``origin + t * dir``, ``t >= 0``.
-
-    origins ``[C, 3]``, dirs ``[C, R, 3]`` (any length: t is in units of the direction vector), boxes ``[M, 6]``,
-    candidates bool ``[C, M]`` (the boxes each origin's rays are tested against); ``ground``: the plane
-    ``z = ground`` also stops rays (None: no ground). Returns ``t [C, R]`` float32 (inf where nothing is hit within
-    ``t_max``) and ``index [C, R]`` int64 (box row, GROUND, MISS). A ray starting inside a box hits it at ``t = 0``.
-    """
-    origins = np.ascontiguousarray(origins, np.float32)
-    dirs = np.ascontiguousarray(np.swapaxes(np.asarray(dirs, np.float32), 1, 2))  # [C, 3, R]
-    boxes = np.ascontiguousarray(np.asarray(boxes, np.float32).reshape(-1, 6))
-    candidates = np.ascontiguousarray(candidates, np.bool_)
-    if candidates.shape != (len(origins), len(boxes)):
-        raise ValueError(f"first_hits: candidates {candidates.shape}, expected {(len(origins), len(boxes))}")
-    t = np.empty((dirs.shape[0], dirs.shape[2]), np.float32)
-    idx = np.empty(t.shape, np.int64)
-    _first_hits_kernel(
-        origins,
-        dirs,
-        boxes,
-        candidates,
-        float(t_max),
-        0.0 if ground is None else float(ground),
-        ground is not None,
-        t,
-        idx,
-    )
-    return t, idx
 
 
 @njit_cached()
@@ -187,7 +119,6 @@ def _segment_kernel(starts, ends, boxes, ground, t_out, idx_out):  # pragma: no 
             k,
             1.0,
             ground,
-            True,
             inv,
             best,
             slot,

@@ -126,7 +126,7 @@ def _render_kernel(
                     )
             in_frustum(rel_centre, radius, axes, far32, candidates)
             k = gather_candidates(boxes, candidates, ox, oy, oz, rel, members)
-            cast_rays(oz, dirs, rel, members, k, np.inf, 0.0, True, inv, best, slot, t, idx)
+            cast_rays(oz, dirs, rel, members, k, np.inf, 0.0, inv, best, slot, t, idx)
             for r in range(n_rays):
                 z = t[r] * planar[v, r]
                 if z <= far32:

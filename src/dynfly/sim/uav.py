@@ -48,11 +48,6 @@ def subdivide_segments(starts: np.ndarray, ends: np.ndarray, spacing: float) -> 
     return points, counts
 
 
-def subdivide(a: np.ndarray, b: np.ndarray, spacing: float) -> np.ndarray:
-    """``[n, 3]`` points after ``a`` up to and including ``b``, at most ``spacing`` apart (empty if a == b)."""
-    return subdivide_segments(np.asarray(a)[None], np.asarray(b)[None], spacing)[0]
-
-
 def _first_true(mask: np.ndarray) -> np.ndarray:
     """``[B]`` index of the first True of each row of ``mask [B, k]``; ``k`` where a row has none."""
     if mask.shape[1] == 0:
