@@ -234,3 +234,26 @@ def test_copies_leave_the_inference_caches_behind() -> None:
     for clone in (copy.deepcopy(head), pickle.loads(pickle.dumps(head))):
         assert clone._cast_net is None and clone._time_cache == {}
         torch.testing.assert_close(clone.generate(intent, noise=noise), out)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("conditioning", ["add", "adaln"])
+def test_torch_compile_equals_the_eager_sampler(conditioning: str) -> None:
+    """``torch_compile=True``: the compiled loop matches the eager reference in fp32, stays within bf16's rounding
+    of it with bf16 weights, and follows weights loaded in place."""
+    head = _randomised(
+        SplineDiTHead(CONTEXT_DIM, HORIZON, conditioning=conditioning, torch_compile=True, **TINY)
+    )
+    intent, noise = _intent(), _noise()
+    eager = head.generate_eager(intent, noise=noise)
+    torch.testing.assert_close(head.generate(intent, noise=noise), eager, atol=FAST_ATOL, rtol=0)
+    assert head._compiled_integrate is not None
+    other = _randomised(SplineDiTHead(CONTEXT_DIM, HORIZON, conditioning=conditioning, **TINY), seed=5)
+    head.load_state_dict(other.state_dict())
+    torch.testing.assert_close(
+        head.generate(intent, noise=noise), other.generate_eager(intent, noise=noise), atol=FAST_ATOL, rtol=0
+    )
+    head.inference_dtype = "bfloat16"
+    bf16 = head.generate(intent, noise=noise)
+    fp32 = other.generate_eager(intent, noise=noise)
+    assert 0 < (bf16 - fp32).abs().max().item() < BF16_RTOL * fp32.abs().max().item()

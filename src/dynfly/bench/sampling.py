@@ -9,6 +9,7 @@ large-batch throughput, against the issue's absolute targets (3 ms, 50k trajecto
 
 from __future__ import annotations
 
+import copy
 import time
 
 import torch
@@ -65,19 +66,7 @@ def run(s: BenchSettings) -> list[Row]:
     if "bfloat16" not in dtypes:
         for name in ("batch-1 latency bf16", f"batch-{s.large_batch} throughput bf16"):
             rows.append(skipped(SECTION, name, "ms", "the CPU has no native bf16 (avx512_bf16 / amx_bf16)"))
-    rows += (
-        compile_rows(head, s)
-        if s.compile
-        else [
-            skipped(SECTION, "batch-1 latency fp32 torch.compile", "ms", "opt-in: pass --compile"),
-            skipped(
-                SECTION,
-                f"batch-{s.large_batch} throughput fp32 torch.compile",
-                "traj/s",
-                "opt-in: pass --compile",
-            ),
-        ]
-    )
+    rows += compile_rows(head, s, dtypes) if s.compile else _compile_skipped(s, dtypes)
     rows += cuda_rows(s)
     return rows
 
@@ -138,59 +127,67 @@ def cpu_rows(head, s: BenchSettings, dtype: str) -> list[Row]:
     return rows
 
 
-def compile_rows(head, s: BenchSettings) -> list[Row]:
-    """``torch.compile`` of the fast sampler (fp32) against the eager fast sampler, at batch 1 and large batch."""
-    from dynfly.motion import bspline
-
-    head.inference_dtype = "float32"
-    compiled = torch.compile(head.sample_control_points, dynamic=False)
+def compile_rows(head, s: BenchSettings, dtypes: list[str]) -> list[Row]:
+    """The sampler with ``torch_compile=True`` against the eager fast sampler (same weights), at batch 1 and large
+    batch, for each weight dtype; the first call's compile time goes into the details."""
     rows = []
-    for batch, unit in ((1, "ms"), (s.large_batch, "traj/s")):
-        intent, noise = sampler_inputs(s, batch)
-        context, target = intent.context, intent.target
-
-        def eager(context=context, target=target, noise=noise):
-            with torch.no_grad():
-                return bspline.decode(
-                    head.sample_control_points(context, target, noise, s.sampler_steps), head.basis
+    for dtype in dtypes:
+        tag = "fp32" if dtype == "float32" else "bf16"
+        eager_head = copy.deepcopy(head)
+        eager_head.inference_dtype = dtype
+        compiled_head = copy.deepcopy(eager_head)
+        compiled_head.torch_compile = True
+        for batch, unit in ((1, "ms"), (s.large_batch, "traj/s")):
+            eager = _generate_fn(eager_head, s, batch)
+            fast = _generate_fn(compiled_head, s, batch)
+            start = time.perf_counter()
+            fast()
+            compile_s = time.perf_counter() - start
+            reps = s.repeats if batch == 1 else max(2, s.repeats // 2)
+            t_eager = measure(eager, repeats=reps, warmup=s.warmup)
+            t_fast = measure(fast, repeats=reps, warmup=s.warmup)
+            details = {"compile_s": compile_s, "eager_ms": t_eager.seconds * 1e3}
+            if batch == 1:
+                rows.append(
+                    latency_row(
+                        SECTION,
+                        f"batch-1 latency {tag} torch.compile",
+                        t_fast.seconds,
+                        "eager",
+                        t_eager.seconds,
+                        None,
+                        details=details,
+                    )
                 )
-
-        def fast(context=context, target=target, noise=noise):
-            with torch.no_grad():
-                return bspline.decode(compiled(context, target, noise, s.sampler_steps), head.basis)
-
-        start = time.perf_counter()
-        fast()
-        compile_s = time.perf_counter() - start
-        reps = s.repeats if batch == 1 else max(2, s.repeats // 2)
-        t_eager = measure(eager, repeats=reps, warmup=s.warmup)
-        t_fast = measure(fast, repeats=reps, warmup=s.warmup)
-        details = {"compile_s": compile_s, "eager_ms": t_eager.seconds * 1e3}
-        if batch == 1:
-            rows.append(
-                latency_row(
-                    SECTION,
-                    "batch-1 latency fp32 torch.compile",
-                    t_fast.seconds,
-                    "eager",
-                    t_eager.seconds,
-                    None,
-                    details=details,
+            else:
+                rows.append(
+                    speedup_row(
+                        SECTION,
+                        f"batch-{batch} throughput {tag} torch.compile",
+                        batch / t_fast.seconds,
+                        "eager",
+                        batch / t_eager.seconds,
+                        unit,
+                        None,
+                        details=details,
+                    )
                 )
+    return rows
+
+
+def _compile_skipped(s: BenchSettings, dtypes: list[str]) -> list[Row]:
+    rows = []
+    for dtype in dtypes:
+        tag = "fp32" if dtype == "float32" else "bf16"
+        rows.append(skipped(SECTION, f"batch-1 latency {tag} torch.compile", "ms", "opt-in: pass --compile"))
+        rows.append(
+            skipped(
+                SECTION,
+                f"batch-{s.large_batch} throughput {tag} torch.compile",
+                "traj/s",
+                "opt-in: pass --compile",
             )
-        else:
-            rows.append(
-                speedup_row(
-                    SECTION,
-                    f"batch-{batch} throughput fp32 torch.compile",
-                    batch / t_fast.seconds,
-                    "eager",
-                    batch / t_eager.seconds,
-                    unit,
-                    None,
-                    details=details,
-                )
-            )
+        )
     return rows
 
 

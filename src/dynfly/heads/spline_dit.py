@@ -11,7 +11,9 @@ per call, the time embeddings of the fixed grid cached per (steps, solver, devic
 conditioning batched over the grid; nothing reads a tensor on the host inside the loop. Options:
 ``inference_dtype="bfloat16"`` runs a bf16 copy of the weights (refreshed when the weights change; the state is
 integrated in float32); on the CPU the inference copy's encoder weights are pre-packed for oneDNN (GELU and
-residual adds fused into the products); ``cuda_graph=True`` replays the whole sampler as one CUDA graph on CUDA inputs.
+residual adds fused into the products); ``cuda_graph=True`` replays the whole sampler as one CUDA graph on CUDA inputs;
+``torch_compile=True`` runs the integration loop under ``torch.compile`` (compiled on the first call of each batch
+shape; the weights are then left unpacked, inductor lays them out itself).
 :meth:`generate_eager` is the plain reference path the fast one is tested against.
 """
 
@@ -19,6 +21,7 @@ from __future__ import annotations
 
 import copy
 from collections import OrderedDict
+from collections.abc import Callable
 
 import torch
 import torch.nn.functional as F
@@ -65,6 +68,7 @@ class SplineDiTHead(TrajectoryHead):
         inference_dtype: str = "float32",
         cuda_graph: bool = False,
         time_scale: float = 1000.0,
+        torch_compile: bool = False,
     ) -> None:
         super().__init__()
         flow.check_solver(solver, steps)
@@ -76,6 +80,7 @@ class SplineDiTHead(TrajectoryHead):
         self.degree = bspline.resolve_degree(degree, n_ctrl)
         self.steps, self.solver = steps, solver
         self.inference_dtype, self.cuda_graph = inference_dtype, bool(cuda_graph)
+        self.torch_compile = bool(torch_compile)
         self.dyn_loss = dyn_loss if dyn_loss is not None else DynamicAwareLoss()
         basis = bspline.basis_matrix(n_ctrl, self.degree, horizon)
         self.register_buffer("basis", basis, persistent=False)
@@ -95,6 +100,7 @@ class SplineDiTHead(TrajectoryHead):
         self._cast_net: tuple[tuple, SplineDiT] | None = None
         self._time_cache: dict[tuple, tuple[tuple, Tensor, Tensor]] = {}
         self._graphs: OrderedDict[tuple, GraphedSampler] = OrderedDict()
+        self._compiled_integrate: Callable[..., Tensor] | None = None
 
     # ---- training ------------------------------------------------------------------------------------------
     def pseudo_labels(self, expert: Tensor) -> Tensor:
@@ -142,7 +148,7 @@ class SplineDiTHead(TrajectoryHead):
         """The fast sampler: control points ``[B, N, 3]`` (float32) from pooled ``context`` ``[B, D]``."""
         net = self.inference_net()
         taus, time_emb = self._time_embeddings(net, steps, noise.device)
-        return self._integrate(net, context, target, noise, steps, taus, time_emb)
+        return self._integrator()(net, context, target, noise, steps, taus, time_emb)
 
     def static_condition(self, intent: Intent) -> Tensor:
         """The time-independent condition ``Proj_vis(f) + MLP_tar(g)`` ``[B, d]`` of the inference network."""
@@ -175,7 +181,8 @@ class SplineDiTHead(TrajectoryHead):
     def _packs_for_cpu(self) -> bool:
         """Whether the inference copy pre-packs its weights: CPU weights, oneDNN present, plain eager execution."""
         return (
-            self.net.out.weight.device.type == "cpu"
+            not self.torch_compile
+            and self.net.out.weight.device.type == "cpu"
             and onednn_linear_available()
             and not torch.jit.is_tracing()
             and not torch.compiler.is_compiling()
@@ -183,6 +190,14 @@ class SplineDiTHead(TrajectoryHead):
         )
 
     # ---- internals -----------------------------------------------------------------------------------------
+    def _integrator(self) -> Callable[..., Tensor]:
+        """:meth:`_integrate`, under ``torch.compile`` (built once, static shapes) when ``torch_compile`` is set."""
+        if not self.torch_compile:
+            return self._integrate
+        if self._compiled_integrate is None:
+            self._compiled_integrate = torch.compile(self._integrate, dynamic=False)
+        return self._compiled_integrate
+
     def _integrate(
         self,
         net: SplineDiT,
@@ -234,7 +249,7 @@ class SplineDiTHead(TrajectoryHead):
             taus = flow.time_grid(steps, self.solver, device=context.device)
 
             def run(ctx: Tensor, tgt: Tensor, z: Tensor) -> Tensor:
-                return self._integrate(net, ctx, tgt, z, steps, taus, net.time_embedding(taus))
+                return self._integrator()(net, ctx, tgt, z, steps, taus, net.time_embedding(taus))
 
             runner = GraphedSampler(run, (context, target, noise))
             self._graphs[key] = runner
@@ -254,6 +269,7 @@ class SplineDiTHead(TrajectoryHead):
 
     def _clear_caches(self) -> None:
         self._cast_net, self._time_cache, self._graphs = None, {}, OrderedDict()
+        self._compiled_integrate = None
 
     def _apply(self, fn, recurse: bool = True) -> nn.Module:
         """Moving or casting the module invalidates the inference caches (they hold device tensors)."""
@@ -263,7 +279,7 @@ class SplineDiTHead(TrajectoryHead):
     def __getstate__(self) -> dict:
         """Copies and pickles leave the caches behind (CUDA graphs cannot be copied; the rest is rebuilt)."""
         state = self.__dict__.copy()
-        state.update(_cast_net=None, _time_cache={}, _graphs=OrderedDict())
+        state.update(_cast_net=None, _time_cache={}, _graphs=OrderedDict(), _compiled_integrate=None)
         return state
 
 
