@@ -10,7 +10,8 @@ import pytest
 import torch
 
 from dynfly.data import schema
-from dynfly.data.episode import make_observation, make_observations
+from dynfly.data.episode import instruction_features, make_observation, make_observations
+from dynfly.data.text import numbers, tokenize
 from dynfly.geometry import quat_to_matrix, yaw_to_quat
 
 VIEWS, RES, LENGTH, K = len(schema.VIEWS), 3, 6, schema.INSTRUCTION_NUMBERS_K
@@ -135,7 +136,7 @@ def test_batched_history_by_hand():
     np.testing.assert_allclose(obs[schema.DEPTH][0, :, 0, 0], 40.0, rtol=1e-6)
     # 10 m west of the start (facing north): 10 m to its left, turned right by 90 degrees
     np.testing.assert_allclose(obs[schema.ODOMETRY][0], [0, -10, 0, math.pi / 2], atol=1e-5)
-    assert obs[schema.SEMANTIC].dtype == np.int64 and (obs[schema.SEMANTIC] == 0).all()
+    assert obs[schema.SEMANTIC].dtype == np.uint8 and (obs[schema.SEMANTIC] == 0).all()
 
 
 def test_the_body_frames_rotation_entry_by_entry():
@@ -159,3 +160,18 @@ def test_the_body_frames_rotation_entry_by_entry():
         np.testing.assert_array_equal(quat_to_matrix(torch.from_numpy(q)).numpy(), expected)
     east = quat_to_matrix(yaw_to_quat(np.array(math.pi / 2)))
     np.testing.assert_allclose(east @ [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], atol=1e-12)  # the nose points east
+
+
+def test_instruction_features_are_fresh_arrays_of_the_parsed_text():
+    text = "There is a target at a yaw angle of -37.5 degrees from you, 120 meters away."
+    ids, (values, mask) = instruction_features(text, 16, 256)
+    np.testing.assert_array_equal(ids, tokenize(text, 16, 256))
+    np.testing.assert_array_equal(values, numbers(text, K)[0])
+    np.testing.assert_array_equal(mask, numbers(text, K)[1])
+    assert values[:2].tolist() == [-37.5, 120.0] and ids.dtype == np.int64
+    ids[:] = 0
+    values[:] = 0.0
+    again, (values_again, _) = instruction_features(text, 16, 256)  # the caller's edits do not stick
+    np.testing.assert_array_equal(again, tokenize(text, 16, 256))
+    assert values_again[:2].tolist() == [-37.5, 120.0]
+    assert not np.array_equal(instruction_features(text, 12, 256)[0][:12], np.zeros(12))

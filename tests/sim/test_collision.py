@@ -111,3 +111,42 @@ def test_uav_flies_all_drones_as_one_by_one():
         kinds["vertical"] += int(((moves[..., :2] == 0).all(-1) & (moves[..., 2] != 0)).sum())
         assert flight.logged_points.shape == (flight.logged_counts.sum(), 3)
     assert all(count > 3 for count in kinds.values()), kinds
+
+
+def _fly_one(position, yaw, waypoints, boxes, radius, spacing):
+    """One drone by brute force: segment by segment (each tested alone), stop at the first contact, heading
+    from the last flown segment with horizontal motion (math.atan2), points by subdivide_segments."""
+    start, heading, points, hit = np.asarray(position, np.float64), float(yaw), [], MISS
+    for end in waypoints:
+        frac, idx = segment_collisions(start[None], end[None], boxes, radius)
+        stop = start + frac[0] * (end - start) if np.isfinite(frac[0]) else end
+        dx, dy = stop[0] - start[0], stop[1] - start[1]
+        if dx * dx + dy * dy > 1e-3**2:
+            heading = math.atan2(dy, dx)
+        points.append(subdivide_segments(start[None], stop[None], spacing)[0])
+        start = stop
+        if np.isfinite(frac[0]):
+            hit = int(idx[0])
+            break
+    return start, heading, np.concatenate([np.zeros((0, 3)), *points]), hit
+
+
+def test_uav_fleet_flies_each_drone_as_alone():
+    rng = np.random.default_rng(5)
+    lo = np.column_stack([rng.uniform(0, 80, (25, 2)), -rng.uniform(5, 30, 25)])
+    boxes = np.column_stack([lo, lo[:, :2] + rng.uniform(3, 10, (25, 2)), np.zeros(25)])
+    n, k = 80, 4
+    positions = np.column_stack([rng.uniform(0, 90, (n, 2)), -rng.uniform(1, 35, n)])
+    waypoints = positions[:, None] + np.cumsum(rng.normal(size=(n, k, 3)) * [4.0, 4.0, 2.0], axis=1)
+    waypoints[:5, 1:] = waypoints[:5, :1]  # hovering after the first waypoint
+    waypoints[5:10] = positions[5:10, None] + [0.0, 0.0, 1.5] * np.arange(1, k + 1)[:, None]  # straight down
+    yaw = rng.uniform(-np.pi, np.pi, n)
+    flight = fly(positions, yaw, waypoints, boxes, radius=0.5, spacing=0.7)
+    logged = flight.logged
+    assert 10 < flight.collided.sum() < n and (flight.hit[~flight.collided] == MISS).all()
+    for b in range(n):
+        end, heading, points, hit = _fly_one(positions[b], yaw[b], waypoints[b], boxes, 0.5, 0.7)
+        np.testing.assert_array_equal(flight.positions[b], end, err_msg=f"drone {b}")
+        assert flight.yaw[b] == heading and flight.hit[b] == hit and flight.collided[b] == (hit != MISS), b
+        np.testing.assert_array_equal(logged[b], points, err_msg=f"drone {b}")
+    assert (flight.yaw[5:10] == yaw[5:10]).all()  # vertical motion keeps the heading

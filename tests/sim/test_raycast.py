@@ -66,3 +66,25 @@ def test_segments_starting_inside_a_box_or_under_the_ground_hit_at_zero():
     ends = starts + np.array([[10.0, 0.0, 0.0], [0.0, 0.0, -10.0]])
     frac, index = segment_collisions(starts, ends, boxes)
     assert frac.tolist() == [0.0, 0.0] and index.tolist() == [0, GROUND]
+
+
+def _chained_paths(seed: int, drones: int = 60, legs: int = 5) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``drones`` paths of ``legs`` joined segments each among random boxes, flattened path after path."""
+    boxes, starts, _ = random_segments(seed, n_segments=drones)
+    rng = np.random.default_rng(seed + 10)
+    points = starts[:, None] + np.cumsum(rng.normal(size=(drones, legs + 1, 3)) * 6.0, axis=1)
+    points[:, 0] = starts
+    return boxes, points[:, :-1].reshape(-1, 3), points[:, 1:].reshape(-1, 3)
+
+
+@pytest.mark.parametrize("radius", [0.0, 0.5])
+def test_culling_groups_of_segments_changes_no_hit(radius):
+    boxes, starts, ends = _chained_paths(3)
+    frac, index = segment_collisions(starts, ends, boxes, radius)
+    assert (index >= 0).sum() > 20
+    for group in (2, 5, 7, len(starts)):
+        grouped_frac, grouped_index = segment_collisions(starts, ends, boxes, radius, group=group)
+        np.testing.assert_array_equal(grouped_frac, frac, err_msg=f"group {group}")
+        np.testing.assert_array_equal(grouped_index, index, err_msg=f"group {group}")
+    for i in range(0, len(starts), 7):
+        assert index[i] == reference_hit(starts[i], ends[i], boxes, radius)[1], i

@@ -8,7 +8,8 @@ import pytest
 from dynfly.data import schema
 from dynfly.geometry import quat_to_matrix, yaw_to_quat
 from dynfly.sim.city import generate_city
-from dynfly.sim.render import Renderer, camera_rays, depth_to_uint8
+from dynfly.sim.raycast import GROUND, MISS, cast_rays
+from dynfly.sim.render import TILE_RAYS, TILE_SIDE, Renderer, camera_rays, depth_to_uint8, ray_tiles
 
 FRONT, REAR, LEFT, RIGHT, DOWN = range(5)
 
@@ -116,3 +117,101 @@ def test_rendering_works_in_a_process_forked_after_rendering():
     with multiprocessing.get_context("fork").Pool(1) as pool:
         there = pool.map(_render_in_child, [(pos, quat, city.boxes, city.semantic)])[0]
     np.testing.assert_array_equal(here, there)
+
+
+def _random_poses(rng: np.random.Generator, city, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """``n`` poses over and around ``city`` (some outside it, some below the ground, some inside boxes), half of
+    them level, half tilted every way."""
+    pos = np.column_stack(
+        [
+            rng.uniform(-30, city.size + 30, n),
+            rng.uniform(-30, city.size + 30, n),
+            rng.uniform(-90, 3, n),
+        ]
+    )
+    inside = city.boxes[rng.integers(0, len(city.boxes), n // 8)]
+    pos[: len(inside)] = 0.5 * (inside[:, :3] + inside[:, 3:])
+    quat = rng.normal(size=(n, 4))
+    quat[: n // 2] = yaw_to_quat(rng.uniform(-np.pi, np.pi, n // 2))
+    return pos, quat
+
+
+def _unculled_views(renderer: Renderer, position, quat, boxes, classes):
+    """``(depth, semantic, hit) [V, R]`` of one pose by :func:`raycast.cast_rays` over every box (no culling),
+    with the renderer's float32 arithmetic: the views the culled renderer must reproduce bit for bit."""
+    rot = quat_to_matrix(np.asarray(quat, np.float64)).astype(np.float32)
+    origin = np.asarray(position, np.float32)
+    boxes32 = np.asarray(boxes, np.float32)
+    rel = np.ascontiguousarray(boxes32 - np.concatenate([origin, origin]))
+    members = np.arange(len(boxes32), dtype=np.int64)
+    n_rays = renderer.dirs.shape[2]
+    far = np.float32(renderer.far)
+    depth, semantic = np.empty((5, n_rays), np.float32), np.empty((5, n_rays), np.uint8)
+    hit = np.empty((5, n_rays), np.int64)
+    for v in range(5):
+        body = renderer.dirs[v]
+        dirs = np.stack([body[0] * rot[j, 0] + body[1] * rot[j, 1] + body[2] * rot[j, 2] for j in range(3)])
+        inv, best = np.empty((3, n_rays), np.float32), np.empty(n_rays, np.float32)
+        slot, t, idx = np.empty(n_rays, np.int32), np.empty(n_rays, np.float32), np.empty(n_rays, np.int64)
+        cast_rays(origin[2], dirs, rel, members, len(members), np.inf, 0.0, inv, best, slot, t, idx)
+        z = t * renderer.planar[v]
+        inside = z <= far
+        depth[v], hit[v] = np.where(inside, z, far), np.where(inside, idx, MISS)
+        box_class = np.asarray(classes, np.uint8)[np.maximum(idx, 0)]
+        cls = np.where(idx >= 0, box_class, np.where(idx == GROUND, schema.SEMANTIC_GROUND, 0))
+        semantic[v] = np.where(inside, cls, schema.SEMANTIC_NONE)
+    return depth, semantic, hit
+
+
+@pytest.mark.parametrize("resolution", [1, 5, 8, 16])
+def test_culled_tiles_change_no_pixel(resolution):
+    city = generate_city("T", 200.0, [resolution, 3])
+    pos, quat = _random_poses(np.random.default_rng(resolution), city, 40)
+    renderer = Renderer(resolution)
+    views = renderer.render(pos, quat, city.boxes, city.semantic)
+    boxes_seen = set()
+    for p in range(len(pos)):
+        depth, semantic, hit = _unculled_views(renderer, pos[p], quat[p], city.boxes, city.semantic)
+        np.testing.assert_array_equal(views.depth[p].reshape(5, -1), depth, err_msg=f"pose {p}")
+        np.testing.assert_array_equal(views.semantic[p].reshape(5, -1), semantic, err_msg=f"pose {p}")
+        np.testing.assert_array_equal(views.hit[p].reshape(5, -1), hit, err_msg=f"pose {p}")
+        boxes_seen |= set(hit[hit >= 0].tolist())
+    assert len(boxes_seen) > 10  # the poses see many boxes, not only the ground and the sky
+
+
+@pytest.mark.parametrize("resolution", [1, 4, 7, 16, 23])
+def test_render_uint8_writes_the_rounded_views_into_the_given_rows(resolution):
+    city = generate_city("T", 200.0, [1, 7])
+    pos, quat = _random_poses(np.random.default_rng(resolution), city, 30)
+    renderer = Renderer(resolution)
+    views = renderer.render(pos, quat, city.boxes, city.semantic)
+    depth_out = np.full((len(pos) + 4, 5, resolution, resolution), 7, np.uint8)
+    semantic_out = np.full_like(depth_out, 9)
+    rows = np.random.default_rng(0).permutation(len(pos) + 4)[: len(pos)]
+    renderer.render_uint8(pos, quat, city.boxes, city.semantic, depth_out, semantic_out, rows)
+    np.testing.assert_array_equal(depth_out[rows], depth_to_uint8(views.depth))
+    np.testing.assert_array_equal(semantic_out[rows], views.semantic)
+    untouched = np.setdiff1d(np.arange(len(depth_out)), rows)
+    assert (depth_out[untouched] == 7).all() and (semantic_out[untouched] == 9).all()
+    with pytest.raises(ValueError, match="indices of the"):
+        renderer.render_uint8(
+            pos, quat, city.boxes, city.semantic, depth_out, semantic_out, rows + len(depth_out)
+        )
+    with pytest.raises(ValueError, match="C-contiguous uint8"):
+        renderer.render_uint8(
+            pos, quat, city.boxes, city.semantic, depth_out.astype(np.int64), semantic_out, rows
+        )
+
+
+@pytest.mark.parametrize("resolution", [1, 3, 4, 9, 16])
+def test_ray_tiles_cover_every_pixel_in_tiles_of_16(resolution):
+    order = ray_tiles(resolution)
+    blocks = -(-resolution // TILE_SIDE)
+    assert order.shape == (blocks * blocks * TILE_RAYS,)
+    assert set(order.tolist()) == set(range(resolution * resolution))
+    for t, tile in enumerate(order.reshape(-1, TILE_RAYS)):
+        rows, cols = tile // resolution, tile % resolution
+        assert (rows // TILE_SIDE == t // blocks).all() and (cols // TILE_SIDE == t % blocks).all()
+        assert len(set(tile.tolist())) == min(TILE_SIDE, resolution - (t // blocks) * TILE_SIDE) * min(
+            TILE_SIDE, resolution - (t % blocks) * TILE_SIDE
+        )

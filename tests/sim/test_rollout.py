@@ -8,9 +8,10 @@ import pytest
 import torch
 
 from dynfly.data import schema
-from dynfly.data.episode import Episode
+from dynfly.data.episode import Episode, instruction_features, make_observation
 from dynfly.geometry import body_to_world, yaw_to_quat
 from dynfly.sim.policies import ForwardPolicy
+from dynfly.sim.render import Renderer, depth_to_uint8
 from dynfly.sim.rollout import ClosedLoopWorld
 
 
@@ -133,26 +134,123 @@ def _mixed_policy(batch):
     return wp
 
 
-def test_lockstep_flies_every_episode_as_alone(tiny_source):
+def _recording_mixed_policy(rows: dict[tuple[int, int], dict[str, np.ndarray]]):
+    """:func:`_mixed_policy`, keeping every batch row by ``(episode, frame)``."""
+
+    def policy(batch):
+        for i, (e, f) in enumerate(zip(batch[schema.EPISODE].tolist(), batch[schema.FRAME].tolist())):
+            rows[e, f] = {key: value[i].numpy().copy() for key, value in batch.items()}
+        return _mixed_policy(batch)
+
+    return policy
+
+
+def _assert_same_logs(a, b) -> None:
+    assert (a.episode_id, a.split, a.difficulty, a.end_reason, a.stopped, a.steps) == (
+        b.episode_id,
+        b.split,
+        b.difficulty,
+        b.end_reason,
+        b.stopped,
+        b.steps,
+    )
+    np.testing.assert_array_equal(a.flown, b.flown)
+    np.testing.assert_array_equal(a.commanded, b.commanded)
+    assert a.extras.keys() == b.extras.keys()
+    for key, value in a.extras.items():
+        np.testing.assert_array_equal(value, b.extras[key], err_msg=key)
+
+
+@pytest.mark.parametrize(("history", "horizon"), [(4, 7), (2, 5), (0, 7)])
+def test_lockstep_flies_every_episode_as_alone(tiny_source, history, horizon):
+    """Lockstep chunks of every size fly each episode exactly as alone: the same logs and, step by step, the
+    same policy batches (every observation and expert key, bit for bit)."""
     episodes = tiny_source.episodes("test_seen") + tiny_source.episodes("unseen_map")  # two maps
     world = tiny_source.world()
-    together = world.rollout(_mixed_policy, episodes, progress=False, max_steps=24, execute=4)
+    kwargs = {"progress": False, "max_steps": 24, "execute": 4, "history": history, "horizon": horizon}
+    seen_together: dict = {}
+    together = world.rollout(_recording_mixed_policy(seen_together), episodes, **kwargs)
     assert {log.end_reason for log in together} == {"stop", "stuck", "collision", "diverging", "step_limit"}
     for batch_size in (1, 5):
-        apart = world.rollout(
-            _mixed_policy, episodes, progress=False, max_steps=24, execute=4, batch_size=batch_size
-        )
+        seen_apart: dict = {}
+        apart = world.rollout(_recording_mixed_policy(seen_apart), episodes, batch_size=batch_size, **kwargs)
         for a, b in zip(together, apart, strict=True):
-            assert (a.end_reason, a.steps, a.extras["collided_with"]) == (
-                b.end_reason,
-                b.steps,
-                b.extras["collided_with"],
-            )
-            np.testing.assert_array_equal(a.flown, b.flown)
-            np.testing.assert_array_equal(a.commanded, b.commanded)
+            _assert_same_logs(a, b)
+        assert seen_apart.keys() == seen_together.keys()
+        for key, row in seen_together.items():
+            assert row.keys() == seen_apart[key].keys()
+            for name, value in row.items():
+                other = seen_apart[key][name]
+                assert value.dtype == other.dtype, name
+                np.testing.assert_array_equal(value, other, err_msg=f"{name} of episode / frame {key}")
     for log in together:
         assert (log.extras["collided_with"] is not None) == (log.end_reason == "collision")
-        assert len(log.commanded) == 7 * log.steps
+        assert len(log.commanded) == horizon * log.steps
+    assert seen_together[0, 0][schema.SEMANTIC].dtype == np.uint8
+
+
+def test_closed_loop_observations_are_the_single_pose_ones_bit_for_bit(tiny_source):
+    """Every observation of the lockstep loop equals :func:`make_observation` (the datasets' single-pose path)
+    of the pose the loop rendered, with views rendered anew one pose at a time and the history rebuilt from
+    the episode's earlier poses."""
+    episodes = tiny_source.episodes("test_seen") + tiny_source.episodes("unseen_map")
+    world = tiny_source.world()
+    history, res = 3, world.renderer.resolution
+    poses: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}
+    pending: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
+    render_uint8 = world.renderer.render_uint8
+
+    def recording_render(positions, quats, boxes, semantic, depth_out, semantic_out, rows):
+        pending.append((np.array(positions), np.array(quats), np.array(rows)))
+        render_uint8(positions, quats, boxes, semantic, depth_out, semantic_out, rows)
+
+    batches: list[dict] = []
+
+    def recording_policy(batch):
+        episode, frame = batch[schema.EPISODE].numpy(), int(batch[schema.FRAME][0])
+        for positions, quats, rows in pending:
+            for p, row in enumerate(rows):
+                poses[int(episode[row]), frame] = (positions[p], quats[p])
+        pending.clear()
+        batches.append({k: v.numpy().copy() for k, v in batch.items()})
+        return _mixed_policy(batch)
+
+    world.renderer.render_uint8 = recording_render
+    logs = world.rollout(recording_policy, episodes, progress=False, max_steps=8, execute=2, history=history)
+    assert max(log.steps for log in logs) == 8 and min(log.steps for log in logs) < 8
+    reference = Renderer(res)
+    views: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}
+    for (e, frame), (position, quat) in poses.items():
+        city = world.cities[episodes[e].map_name]
+        rendered = reference.render(position[None], quat[None], city.boxes, city.semantic)
+        views[e, frame] = depth_to_uint8(rendered.depth)[0], rendered.semantic[0]
+    checked = 0
+    for batch in batches:
+        for row, (e, frame) in enumerate(zip(batch[schema.EPISODE].tolist(), batch[schema.FRAME].tolist())):
+            position, quat = poses[e, frame]
+            past = range(max(0, frame - history), frame)
+            ids, numbers = instruction_features(
+                episodes[e].instruction, world.instruction_length, world.vocab
+            )
+            expected = make_observation(
+                position,
+                quat,
+                *views[e, frame],
+                np.array([poses[e, f][0] for f in past]).reshape(-1, 3),
+                np.array([views[e, f][0] for f in past], np.uint8).reshape(-1, 5, res, res),
+                ids,
+                history,
+                start_position=poses[e, 0][0],
+                start_quat=poses[e, 0][1],
+                instruction_numbers=numbers,
+            )
+            for key, value in expected.items():
+                assert batch[key][row].dtype == value.dtype, key
+                np.testing.assert_array_equal(
+                    batch[key][row], value, err_msg=f"{key}, episode {e}, frame {frame}"
+                )
+            checked += 1
+    assert checked == sum(log.steps for log in logs)
 
 
 def test_closed_loop_progress_waypoints_and_history_by_brute_force(tiny_source):

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -45,11 +46,16 @@ class Episode:
 
     @property
     def difficulty(self) -> str:
-        return "easy" if self.length <= EASY_MAX_LENGTH else "hard"
+        return difficulty_of(self.length)
 
     @property
     def n_frames(self) -> int:
         return len(self.image_index)
+
+
+def difficulty_of(length: float) -> str:
+    """OpenUAV's difficulty of an episode whose reference path is ``length`` metres long."""
+    return "easy" if length <= EASY_MAX_LENGTH else "hard"
 
 
 def expert_waypoints(reference: np.ndarray, log_index: int, horizon: int) -> np.ndarray:
@@ -77,7 +83,17 @@ def instruction_features(
     text: str, length: int = 48, vocab: int = 1024
 ) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray]]:
     """What an instruction contributes to every observation: hashed word ids ``int64 [length]`` and its numbers
-    ``(values float32 [K], mask bool [K])``, K = :data:`~dynfly.data.schema.INSTRUCTION_NUMBERS_K`."""
+    ``(values float32 [K], mask bool [K])``, K = :data:`~dynfly.data.schema.INSTRUCTION_NUMBERS_K`. New arrays
+    each call; the parsing of a text is remembered (evaluations parse the same episodes' texts again and
+    again)."""
+    ids, (values, mask) = _parsed_instruction(text, length, vocab)
+    return ids.copy(), (values.copy(), mask.copy())
+
+
+@functools.lru_cache(maxsize=1 << 14)
+def _parsed_instruction(
+    text: str, length: int, vocab: int
+) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray]]:
     return tokenize(text, length, vocab), numbers(text, schema.INSTRUCTION_NUMBERS_K)
 
 
@@ -128,11 +144,12 @@ def make_observations(
         hist_depth = np.zeros((len(positions), history, *depth_u8.shape[1:]), np.float32)
     else:
         hist_depth = lookup_uint8(_HISTORY_METRES, past_depth_u8)
-        hist_depth[~mask] = 0.0
+        if not mask.all():
+            hist_depth[~mask] = 0.0
     values, flags = instruction_numbers
     return {
         schema.DEPTH: lookup_uint8(_VIEW_METRES, depth_u8),
-        schema.SEMANTIC: semantic.astype(np.int64),
+        schema.SEMANTIC: np.array(semantic, np.uint8),
         schema.HISTORY: hist,
         schema.HISTORY_MASK: mask,
         schema.HISTORY_DEPTH: hist_depth,

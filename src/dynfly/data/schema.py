@@ -17,7 +17,7 @@ TARGET = "target"  # float32 [B, 3]  expert's local target = WAYPOINTS[:, r], r 
 
 # --- observation ------------------------------------------------------------------------------------------
 DEPTH = "depth"  # float32 [B, V, H, W]  metres, clipped at DEPTH_MAX
-SEMANTIC = "semantic"  # int64 [B, V, H, W]  class ids (see SEMANTIC_* below)
+SEMANTIC = "semantic"  # uint8 [B, V, H, W]  class ids (see SEMANTIC_* below; embeddings cast them to long)
 HISTORY = "history"  # float32 [B, K, 3]  past K image-frame positions in the current body frame, oldest first
 HISTORY_MASK = "history_mask"  # bool [B, K]  which history entries exist (early frames have fewer)
 HISTORY_DEPTH = "history_depth"  # float32 [B, K, V, H, W]  depth views at those past frames (zeros if absent)

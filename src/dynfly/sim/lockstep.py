@@ -25,9 +25,10 @@ class ChunkState:
     instruction_ids ``[n, L]`` / instruction_numbers(_mask) ``[n, K]``: the instructions' features (``text``,
     from :func:`~dynfly.data.episode.instruction_features`); reference ``[n, 3, Lmax]``: the references as
     coordinate rows, padded with their last point (true lengths ``reference_len``); progress ``[n]``: the
-    reference index reached; past_pos ``[n, history, 3]`` / past_depth ``[n, history, V, R, R]`` uint8:
-    right-aligned buffers of the ``past_count`` most recent observed positions and depth views; reason
-    ``[n]``: :data:`RUNNING` or an index into :data:`END_REASONS`."""
+    reference index reached; past_pos ``[n, history, 3]`` / past_depth ``[n, history, V, R, R]`` uint8: ring
+    buffers of the observed positions and depth views, the k-th pushed one (k = 0, 1, ...) in entry ``k %
+    history`` (read in order by :meth:`history`), ``pushes [n]`` of them so far; reason ``[n]``:
+    :data:`RUNNING` or an index into :data:`END_REASONS`."""
 
     def __init__(
         self,
@@ -38,7 +39,7 @@ class ChunkState:
     ) -> None:
         n = len(episodes)
         self.pos = np.stack([e.reference[0] for e in episodes]).astype(np.float64)
-        self.yaw = np.array([float(quat_to_yaw(e.orientation[0])) for e in episodes])
+        self.yaw = np.asarray(quat_to_yaw(np.stack([e.orientation[0] for e in episodes])), np.float64)
         self.targets = np.stack([e.target_position for e in episodes]).astype(np.float64)
         self.target_box = np.array([int(e.extras["target_box"]) for e in episodes])
         self.start_pos, self.start_quat = self.pos.copy(), yaw_to_quat(self.yaw)  # odometry origin: take-off
@@ -51,7 +52,7 @@ class ChunkState:
         self.progress = np.zeros(n, np.int64)
         self.past_pos = np.zeros((n, history, 3))
         self.past_depth = np.zeros((n, history, len(schema.VIEWS), resolution, resolution), np.uint8)
-        self.past_count = np.zeros(n, np.int64)
+        self.pushes = np.zeros(n, np.int64)
         self.reason = np.full(n, RUNNING, np.int64)
         self.steps = np.zeros(n, np.int64)
         self.growing = np.zeros(n, np.int64)
@@ -65,15 +66,28 @@ class ChunkState:
         return [(name, local) for name, local in groups if len(local)]
 
     def push_history(self, rows: np.ndarray, positions: np.ndarray, depth_u8: np.ndarray) -> None:
-        """Appends the observed positions ``[b, 3]`` and depth views ``[b, V, R, R]`` of the episodes ``rows``
-        to their history buffers, dropping the oldest entry when full."""
+        """Records the observed positions ``[b, 3]`` and uint8 depth views ``[b, V, R, R]`` of the episodes
+        ``rows`` in their history rings, over the oldest entry when full."""
         history = self.past_pos.shape[1]
         if history == 0:
             return
-        self.past_pos[rows, :-1] = self.past_pos[rows, 1:]
-        self.past_depth[rows, :-1] = self.past_depth[rows, 1:]
-        self.past_pos[rows, -1], self.past_depth[rows, -1] = positions, depth_u8
-        self.past_count[rows] = np.minimum(self.past_count[rows] + 1, history)
+        entry = self.pushes[rows] % history
+        self.past_pos[rows, entry] = positions
+        self.past_depth[rows, entry] = depth_u8
+        self.pushes[rows] += 1
+
+    def history(self, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(past_pos [b, history, 3], past_depth_u8 [b, history, V, R, R], past_count [b])`` of the episodes
+        ``rows``: new arrays of their ``past_count`` most recent entries, oldest first and right-aligned
+        (zeros before them), as :func:`~dynfly.data.episode.make_observations` takes them."""
+        history = self.past_pos.shape[1]
+        entries = (self.pushes[rows, None] + np.arange(history)) % max(history, 1)  # [b, history]
+        past_rows = rows[:, None]
+        return (
+            self.past_pos[past_rows, entries],
+            self.past_depth[past_rows, entries],
+            np.minimum(self.pushes[rows], history),
+        )
 
     def end_step(self, rows: np.ndarray, before: np.ndarray, hit: np.ndarray, seen: np.ndarray) -> None:
         """Counts the step just flown by the episodes ``rows`` (from positions ``before [b, 3]``; ``hit`` /
@@ -101,12 +115,38 @@ class PerEpisode:
 
     def split(self) -> list[np.ndarray]:
         """One ``[m_e, 3]`` array per episode (``[0, 3]`` for one without rows)."""
+        return self._ordered()[0]
+
+    def split_with_bounds(self) -> tuple[list[np.ndarray], np.ndarray, np.ndarray]:
+        """:meth:`split`, and the smallest / largest coordinates ``[n, 3]`` of each episode's rows (+inf / -inf
+        for one without rows)."""
+        parts, ordered, firsts, filled = self._ordered()
+        lo, hi = np.full((self.n, 3), np.inf), np.full((self.n, 3), -np.inf)
+        if len(ordered):
+            lo[filled], hi[filled] = (
+                np.minimum.reduceat(ordered, firsts),
+                np.maximum.reduceat(ordered, firsts),
+            )
+        return parts, lo, hi
+
+    def _ordered(self) -> tuple[list[np.ndarray], np.ndarray, np.ndarray, np.ndarray]:
+        """``(parts, ordered [m, 3], firsts, filled [n])``: the rows of each episode (views of ``ordered``, the
+        rows episode by episode), where the rows of the episodes that have any start, and which do."""
         if not self.rows:
-            return [np.zeros((0, 3)) for _ in range(self.n)]
+            return (
+                [np.zeros((0, 3)) for _ in range(self.n)],
+                np.zeros((0, 3)),
+                np.zeros(0, np.int64),
+                np.zeros(self.n, bool),
+            )
         owners, rows = np.concatenate(self.owners), np.concatenate(self.rows)
-        order = np.argsort(owners, kind="stable")
+        ordered = rows[np.argsort(owners, kind="stable")]
         counts = np.bincount(owners, minlength=self.n)
-        return np.split(rows[order], np.cumsum(counts)[:-1])
+        ends = np.cumsum(counts)
+        starts = ends - counts
+        parts = [ordered[a:b] for a, b in zip(starts.tolist(), ends.tolist(), strict=True)]
+        filled = counts > 0
+        return parts, ordered, starts[filled], filled
 
 
 def pad_references(references: Sequence[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
@@ -119,28 +159,44 @@ def pad_references(references: Sequence[np.ndarray]) -> tuple[np.ndarray, np.nda
     return padded, lengths
 
 
+def reference_lengths(reference: np.ndarray, lengths: np.ndarray) -> list[float]:
+    """The length in metres of each padded reference of ``reference [n, 3, Lmax]`` (as :func:`pad_references`,
+    true lengths ``lengths [n]``): the same floats as :attr:`~dynfly.data.episode.Episode.length`."""
+    dx, dy, dz = np.diff(reference, axis=2).transpose(1, 0, 2)  # [n, Lmax - 1] each
+    steps = np.sqrt((dx * dx + dy * dy) + dz * dz)  # np.linalg.norm's floats, in its order
+    return [float(steps[e, : n - 1].sum()) for e, n in enumerate(lengths.tolist())]
+
+
 def progress_along(
-    reference: np.ndarray, rows: np.ndarray, progress: np.ndarray, positions: np.ndarray
+    reference: np.ndarray, lengths: np.ndarray, rows: np.ndarray, progress: np.ndarray, positions: np.ndarray
 ) -> np.ndarray:
     """``[b]``: for the padded references ``rows [b]`` of ``reference [n, 3, Lmax]`` (as
-    :func:`pad_references`), the first index from ``progress [b]`` on of the point nearest to each of
-    ``positions [b, 3]``; padding repeats the last point, so it is never first. Distances are
-    ``sqrt((dx² + dy²) + dz²)``, the same floats as ``np.linalg.norm(..., axis=-1)``."""
+    :func:`pad_references`, true lengths ``lengths [n]``), the first index from ``progress [b]`` on of the
+    point nearest to each of ``positions [b, 3]`` (padding repeats the last point, so it is never first and
+    is not searched). Distances are ``sqrt((dx² + dy²) + dz²)``, the same floats as
+    ``np.linalg.norm(..., axis=-1)``."""
     out = np.empty(len(rows), np.int64)
-    _progress_kernel(reference, rows.astype(np.int64), progress.astype(np.int64), positions, out)
+    rows = rows.astype(np.int64)
+    _progress_kernel(
+        reference, lengths[rows].astype(np.int64), rows, progress.astype(np.int64), positions, out
+    )
     return out
 
 
 @njit_cached()
-def _progress_kernel(reference, rows, progress, positions, out):  # pragma: no cover - compiled
+def _progress_kernel(reference, lengths, rows, progress, positions, out):  # pragma: no cover - compiled
+    dist = np.empty(reference.shape[2])
     for i in range(rows.shape[0]):
-        ref = reference[rows[i]]
-        best, best_j = np.inf, progress[i]
-        for j in range(progress[i], ref.shape[1]):
-            dx, dy, dz = ref[0, j] - positions[i, 0], ref[1, j] - positions[i, 1], ref[2, j] - positions[i, 2]
-            dist = np.sqrt((dx * dx + dy * dy) + dz * dz)
-            if dist < best:
-                best, best_j = dist, j
+        ref, first, last = reference[rows[i]], progress[i], lengths[i]
+        px, py, pz = positions[i, 0], positions[i, 1], positions[i, 2]
+        ref_x, ref_y, ref_z = ref[0], ref[1], ref[2]
+        for j in range(first, last):  # vectorised: the distances first, then the first smallest
+            dx, dy, dz = ref_x[j] - px, ref_y[j] - py, ref_z[j] - pz
+            dist[j] = np.sqrt((dx * dx + dy * dy) + dz * dz)
+        best, best_j = np.inf, first
+        for j in range(first, last):
+            if dist[j] < best:
+                best, best_j = dist[j], j
         out[i] = best_j
 
 

@@ -28,27 +28,14 @@ def box_distance(points: np.ndarray, boxes: np.ndarray) -> np.ndarray:
 
 
 @njit_cached()
-def gather_candidates(boxes, candidates, ox, oy, oz, rel, members):  # pragma: no cover - compiled
-    """Writes the bounds of the boxes flagged in ``candidates [M]``, relative to the origin, into ``rel [M, 6]``
-    and their rows into ``members [M]``; returns how many."""
-    k = 0
-    for m in range(boxes.shape[0]):
-        if candidates[m]:
-            rel[k, 0], rel[k, 1], rel[k, 2] = boxes[m, 0] - ox, boxes[m, 1] - oy, boxes[m, 2] - oz
-            rel[k, 3], rel[k, 4], rel[k, 5] = boxes[m, 3] - ox, boxes[m, 4] - oy, boxes[m, 5] - oz
-            members[k] = m
-            k += 1
-    return k
-
-
-@njit_cached()
 def cast_rays(
     oz, dirs, rel, members, k, t_max, ground, inv, best, slot, t_out, idx_out
 ):  # pragma: no cover - compiled
     """First hits of the rays ``dirs [3, R]`` (float32, world, structure of arrays) from one origin (height
-    ``oz``) among the ``k`` candidate boxes of :func:`gather_candidates` and the ground plane ``z = ground``,
-    nothing beyond ``t_max``; fills ``t_out [R]`` / ``idx_out [R]``. ``inv [3, R]``, ``best [R]`` float32 and
-    ``slot [R]`` int32 are scratch. A ray starting inside a box hits it at ``t = 0``."""
+    ``oz``) among the ``k`` candidate boxes (bounds relative to the origin ``rel [k, 6]``, rows ``members``)
+    and the ground plane ``z = ground``, nothing beyond ``t_max``; fills ``t_out [R]`` / ``idx_out [R]``.
+    ``inv [3, R]``, ``best [R]`` float32 and ``slot [R]`` int32 are scratch. A ray starting inside a box hits
+    it at ``t = 0``."""
     n_rays = dirs.shape[1]
     eps, zero, one = np.float32(_EPS), np.float32(0.0), np.float32(1.0)
     inf = np.float32(np.inf)
@@ -89,42 +76,66 @@ def cast_rays(
 
 
 @njit_cached()
-def _segment_kernel(starts, ends, boxes, ground, t_out, idx_out):  # pragma: no cover - compiled
+def _segment_kernel(starts, ends, boxes, ground, group, t_out, idx_out):  # pragma: no cover - compiled
     """First hits ``t_out [N]`` (fraction along the segment) / ``idx_out [N]`` of the segments ``starts ->
     ends [N, 3]`` (float32) among ``boxes [M, 6]`` and the ground ``z = ground``; a box is tested when its
-    distance to the segment's midpoint is within half the segment's length (+ 1 mm)."""
+    distance to the segment's midpoint is within half the segment's length (+ 1 mm). The boxes are first
+    culled for ``group`` consecutive segments at a time: those that overlap the cubes around their midpoints
+    (+ 1 cm + 1e-6 of the coordinates), the only ones that can pass that test."""
     n_boxes = boxes.shape[0]
     half, slack = np.float32(0.5), np.float32(1e-3)
-    candidates = np.empty(n_boxes, np.bool_)
+    pool, candidates = np.empty(n_boxes, np.int64), np.empty(n_boxes, np.bool_)
     rel, members = np.empty((n_boxes, 6), np.float32), np.empty(n_boxes, np.int64)
+    mid, reach = np.empty((starts.shape[0], 3), np.float32), np.empty(starts.shape[0], np.float32)
     d = np.empty((3, 1), np.float32)
     inv, best, slot = np.empty((3, 1), np.float32), np.empty(1, np.float32), np.empty(1, np.int32)
     for i in range(starts.shape[0]):
         for a in range(3):
             d[a, 0] = ends[i, a] - starts[i, a]
-        mx, my = half * (starts[i, 0] + ends[i, 0]), half * (starts[i, 1] + ends[i, 1])
-        mz = half * (starts[i, 2] + ends[i, 2])
-        reach = half * np.sqrt(d[0, 0] * d[0, 0] + d[1, 0] * d[1, 0] + d[2, 0] * d[2, 0]) + slack
+            mid[i, a] = half * (starts[i, a] + ends[i, a])
+        reach[i] = half * np.sqrt(d[0, 0] * d[0, 0] + d[1, 0] * d[1, 0] + d[2, 0] * d[2, 0]) + slack
+    for first in range(0, starts.shape[0], group):
+        last = min(first + group, starts.shape[0])
+        lo, hi = np.full(3, np.inf, np.float32), np.full(3, -np.inf, np.float32)
+        for i in range(first, last):
+            for a in range(3):
+                lo[a], hi[a] = min(lo[a], mid[i, a] - reach[i]), max(hi[a], mid[i, a] + reach[i])
+        size = max(max(abs(lo[0]), abs(lo[1]), abs(lo[2])), max(abs(hi[0]), abs(hi[1]), abs(hi[2])))
+        margin = np.float32(1e-2) + np.float32(1e-6) * size  # far above the rounding of the test below
+        n_pool = 0
         for m in range(n_boxes):
-            gx = max(max(boxes[m, 0] - mx, mx - boxes[m, 3]), np.float32(0.0))
-            gy = max(max(boxes[m, 1] - my, my - boxes[m, 4]), np.float32(0.0))
-            gz = max(max(boxes[m, 2] - mz, mz - boxes[m, 5]), np.float32(0.0))
-            candidates[m] = gx * gx + gy * gy + gz * gz <= reach * reach
-        k = gather_candidates(boxes, candidates, starts[i, 0], starts[i, 1], starts[i, 2], rel, members)
-        cast_rays(
-            starts[i, 2],
-            d,
-            rel,
-            members,
-            k,
-            1.0,
-            ground,
-            inv,
-            best,
-            slot,
-            t_out[i : i + 1],
-            idx_out[i : i + 1],
-        )
+            if (
+                (boxes[m, 0] <= hi[0] + margin)
+                & (boxes[m, 3] >= lo[0] - margin)
+                & (boxes[m, 1] <= hi[1] + margin)
+                & (boxes[m, 4] >= lo[1] - margin)
+                & (boxes[m, 2] <= hi[2] + margin)
+                & (boxes[m, 5] >= lo[2] - margin)
+            ):
+                pool[n_pool] = m
+                n_pool += 1
+        for i in range(first, last):
+            for a in range(3):
+                d[a, 0] = ends[i, a] - starts[i, a]
+            mx, my, mz, r = mid[i, 0], mid[i, 1], mid[i, 2], reach[i]
+            for q in range(n_pool):
+                m = pool[q]
+                gx = max(max(boxes[m, 0] - mx, mx - boxes[m, 3]), np.float32(0.0))
+                gy = max(max(boxes[m, 1] - my, my - boxes[m, 4]), np.float32(0.0))
+                gz = max(max(boxes[m, 2] - mz, mz - boxes[m, 5]), np.float32(0.0))
+                candidates[q] = gx * gx + gy * gy + gz * gz <= r * r
+            ox, oy, oz = starts[i, 0], starts[i, 1], starts[i, 2]
+            k = 0
+            for q in range(n_pool):
+                if candidates[q]:
+                    m = pool[q]
+                    rel[k, 0], rel[k, 1], rel[k, 2] = boxes[m, 0] - ox, boxes[m, 1] - oy, boxes[m, 2] - oz
+                    rel[k, 3], rel[k, 4], rel[k, 5] = boxes[m, 3] - ox, boxes[m, 4] - oy, boxes[m, 5] - oz
+                    members[k] = m
+                    k += 1
+            cast_rays(
+                oz, d, rel, members, k, 1.0, ground, inv, best, slot, t_out[i : i + 1], idx_out[i : i + 1]
+            )
 
 
 def segment_collisions(
@@ -132,9 +143,12 @@ def segment_collisions(
     ends: np.ndarray,
     boxes: np.ndarray,
     radius: float = 0.0,
+    group: int = 1,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Where each straight segment ``start -> end`` (``[N, 3]`` world) first comes within ``radius`` of a box or
-    of the ground (boxes inflated by ``radius``, ground raised to ``z = -radius``).
+    of the ground (boxes inflated by ``radius``, ground raised to ``z = -radius``). ``group``: how many
+    consecutive segments share a first cull of the boxes (the segments of one path: fewer boxes to test each;
+    the results do not depend on it).
 
     Returns ``fraction [N]`` float64 in ``[0, 1]`` along the segment (inf: no collision) and ``index [N]``
     (box row, GROUND, MISS).
@@ -145,5 +159,5 @@ def segment_collisions(
         [-1, -1, -1, 1, 1, 1], np.float32
     )
     t, idx = np.empty(len(a), np.float32), np.empty(len(a), np.int64)
-    _segment_kernel(a, b, np.ascontiguousarray(grown), -float(radius), t, idx)
+    _segment_kernel(a, b, np.ascontiguousarray(grown), -float(radius), max(int(group), 1), t, idx)
     return t.astype(np.float64), idx

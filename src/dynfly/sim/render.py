@@ -14,6 +14,11 @@ down          +z           +y           -x (image top = forward)
 
 Depth is planar (distance along the camera axis, like a z-buffer), metres, clipped at ``schema.DEPTH_MAX``; a pixel
 with nothing within that range has depth ``DEPTH_MAX`` and class ``SEMANTIC_NONE``.
+
+Each view's rays are cast in tiles of 4 x 4 pixels, each tile against only the boxes whose bounding sphere can
+reach one of its rays (culled per pose by distance, per view by frustum, per tile by the rays' slopes). The
+culling is conservative and the slab tests are those of :func:`~dynfly.sim.raycast.cast_rays` in the same box
+order, so every pixel is the one an unculled cast over all the boxes gives.
 """
 
 from __future__ import annotations
@@ -26,12 +31,17 @@ import torch
 from dynfly.compiled import njit_cached
 from dynfly.data import schema
 from dynfly.geometry import quat_to_matrix
-from dynfly.sim.raycast import GROUND, MISS, cast_rays, gather_candidates
+from dynfly.sim.raycast import _EPS, _GROUND_SLOT, _NO_SLOT, MISS
 
 SEMANTIC_GROUND, SEMANTIC_NONE = (
     schema.SEMANTIC_GROUND,
     schema.SEMANTIC_NONE,
 )  # module globals: compile-time constants
+_DEPTH_MAX, _DEPTH_UINT8_SCALE = schema.DEPTH_MAX, schema.DEPTH_UINT8_SCALE
+TILE_SIDE = 4
+TILE_RAYS = TILE_SIDE * TILE_SIDE
+_CULL_SLACK = 0.02  # metres added to bounding spheres before culling, far above float32 rounding
+_SQRT3 = 1.7321  # > sqrt(3): a ray whose planar depth is d has gone at most sqrt(3) d in a FOV-90 view
 
 #: camera axes (forward, right, down) in the body frame, in :data:`schema.VIEWS` order.
 VIEW_AXES: dict[str, tuple[tuple[float, float, float], ...]] = {
@@ -61,29 +71,195 @@ def camera_rays(height: int, width: int | None = None) -> tuple[torch.Tensor, to
     return dirs, (1.0 / norm[:, 0]).expand(len(schema.VIEWS), -1).contiguous()
 
 
+def ray_tiles(resolution: int) -> np.ndarray:
+    """``order [T * TILE_RAYS]``: the row-major pixel of each ray, tile by tile. A view's rays are cast in
+    square tiles of :data:`TILE_SIDE` pixels a side, each against the boxes that can reach it: ``B = ceil(R /
+    TILE_SIDE)`` blocks of rows and of columns, tile ``t`` = row block ``t // B`` and column block ``t % B``, a
+    tile at the bottom or right edge repeating its last pixel to fill :data:`TILE_RAYS` rays."""
+    blocks = -(-resolution // TILE_SIDE)
+    edges = [(b * TILE_SIDE, min((b + 1) * TILE_SIDE, resolution)) for b in range(blocks)]
+    order = []
+    for r0, r1 in edges:
+        for c0, c1 in edges:
+            pixels = (np.arange(r0, r1)[:, None] * resolution + np.arange(c0, c1)[None]).ravel()
+            order += [pixels, np.full(TILE_RAYS - len(pixels), pixels[-1])]
+    return np.concatenate(order).astype(np.int64)
+
+
 @njit_cached()
-def in_frustum(rel_centre, radius, axes, far, out):  # pragma: no cover - compiled
-    """Bool ``out [M]``: boxes whose bounding sphere (centre relative to the camera ``[M, 3]``, ``radius [M]``)
-    meets the camera's FOV-90 frustum closer than ``far`` along its axis (conservative). ``axes [3, 3]``: rows
-    forward, right, down (world). The side planes have normals ``(f +- s) / sqrt2``."""
+def _pixel_bounds(fwd, side, rho, resolution):  # pragma: no cover - compiled
+    """``(first, last)`` (floats): the pixel columns (or rows) of a view of ``resolution`` pixels whose rays can
+    meet the sphere of radius ``rho`` around camera coordinates ``(fwd, side, .)`` (float64), ``first > last``
+    where none. A pixel's centre ray has slope ``u = (2 c + 1) / R - 1`` (side over forward); the planes
+    ``side = u fwd`` that meet the sphere have ``u`` between the roots of ``u^2 (f^2 - rho^2) - 2 u f s + s^2 -
+    rho^2``, ``(f s -+ rho sqrt(f^2 + s^2 - rho^2)) / (f^2 - rho^2)`` (widened by 1e-6); every pixel where the
+    sphere reaches behind the camera (``fwd <= rho``). Branch-free, so loops over candidates vectorise."""
+    a = max(fwd * fwd - rho * rho, 1e-300)
+    h = rho * np.sqrt(a + side * side)
+    lo, hi = (fwd * side - h) / a - 1e-6, (fwd * side + h) / a + 1e-6
+    half, top, ahead = 0.5 * resolution, resolution - 1.0, fwd > rho
+    first = max(np.ceil((lo + 1.0) * half - 0.5), 0.0) if ahead else 0.0
+    last = min(np.floor((hi + 1.0) * half - 0.5), top) if ahead else top
+    return first, last
+
+
+@njit_cached()
+def _pose_candidates(
+    centre, radius, reach, position, near, cand_centre, cand_radius, cand_row
+):  # pragma: no cover
+    """The boxes whose bounding sphere (``centre [M, 3]``, ``radius [M]``) comes within ``reach`` of
+    ``position [3]``: writes their centres relative to it into ``cand_centre [3, M]``, their radii and rows;
+    returns how many. ``near [M]`` is scratch."""
+    ox, oy, oz = position[0], position[1], position[2]
+    for m in range(centre.shape[0]):
+        dx, dy, dz = centre[m, 0] - ox, centre[m, 1] - oy, centre[m, 2] - oz
+        r = reach + radius[m]
+        near[m] = dx * dx + dy * dy + dz * dz <= r * r
+    n = 0
+    for m in range(centre.shape[0]):
+        if near[m]:
+            cand_centre[0, n], cand_centre[1, n] = centre[m, 0] - ox, centre[m, 1] - oy
+            cand_centre[2, n], cand_radius[n], cand_row[n] = centre[m, 2] - oz, radius[m], m
+            n += 1
+    return n
+
+
+@njit_cached()
+def _view_candidates(
+    cand_centre,
+    cand_radius,
+    cand_row,
+    n,
+    axes,
+    far,
+    boxes,
+    position,
+    resolution,
+    flags,
+    picked,
+    cam,
+    bounds,
+    rel,
+    rows,
+    count,
+    lists,
+):  # pragma: no cover - compiled
+    """Of the ``n`` pose candidates (:func:`_pose_candidates`), the boxes whose bounding sphere may meet the
+    FOV-90 frustum of the view with world axes ``axes [3, 3]`` (rows forward, right, down) closer than ``far``
+    along its axis (conservative: side planes of normals ``(f +- s) / sqrt2``): their bounds relative to ``position``
+    go to ``rel [k, 6]`` and their rows to ``rows [k]`` (in row order), and each joins the list ``lists [t]``
+    (``count [t]`` long) of every tile its sphere can reach (:func:`ray_tiles` of ``resolution``). ``flags`` /
+    ``picked [M]``, ``cam [3, M]`` (camera coordinates) and ``bounds [4, M]`` (:func:`_pixel_bounds`) are
+    scratch."""
     sqrt2 = np.float32(2**0.5)
-    for m in range(rel_centre.shape[0]):
-        x, y, z = rel_centre[m, 0], rel_centre[m, 1], rel_centre[m, 2]
-        fwd = x * axes[0, 0] + y * axes[0, 1] + z * axes[0, 2]
-        right = x * axes[1, 0] + y * axes[1, 1] + z * axes[1, 2]
-        down = x * axes[2, 0] + y * axes[2, 1] + z * axes[2, 2]
-        reach = fwd + radius[m] * sqrt2
-        out[m] = (reach >= abs(right)) & (reach >= abs(down)) & (fwd >= -radius[m]) & (fwd - radius[m] <= far)
+    cx, cy, cz = cand_centre[0], cand_centre[1], cand_centre[2]
+    fwd_of, right_of, down_of = cam[0], cam[1], cam[2]
+    f0, f1, f2 = axes[0, 0], axes[0, 1], axes[0, 2]  # locals: loads the compiler need not repeat
+    r0, r1, r2 = axes[1, 0], axes[1, 1], axes[1, 2]
+    d0, d1, d2 = axes[2, 0], axes[2, 1], axes[2, 2]
+    for c in range(n):
+        x, y, z, radius = cx[c], cy[c], cz[c], cand_radius[c]
+        fwd, right, down = x * f0 + y * f1 + z * f2, x * r0 + y * r1 + z * r2, x * d0 + y * d1 + z * d2
+        fwd_of[c], right_of[c], down_of[c] = fwd, right, down
+        reach = fwd + radius * sqrt2
+        flags[c] = (reach >= abs(right)) & (reach >= abs(down)) & (fwd >= -radius) & (fwd - radius <= far)
+    flagged = 0
+    for c in range(n):  # compacted without branches: few are flagged, and not predictably
+        picked[flagged] = c
+        flagged += flags[c]
+    col_first, col_last, row_first, row_last = bounds[0], bounds[1], bounds[2], bounds[3]
+    for q in range(flagged):
+        c = picked[q]
+        fwd, rho = np.float64(fwd_of[c]), np.float64(cand_radius[c]) * 1.0001 + _CULL_SLACK
+        col_first[q], col_last[q] = _pixel_bounds(fwd, np.float64(right_of[c]), rho, resolution)
+        row_first[q], row_last[q] = _pixel_bounds(fwd, np.float64(down_of[c]), rho, resolution)
+    blocks = -(-resolution // TILE_SIDE)
+    count[:] = 0
+    ox, oy, oz = position[0], position[1], position[2]
+    k = 0
+    for q in range(flagged):
+        if not (col_first[q] <= col_last[q] and row_first[q] <= row_last[q]):  # no pixel (or NaN bounds)
+            continue
+        m = cand_row[picked[q]]
+        rel[k, 0], rel[k, 1], rel[k, 2] = boxes[m, 0] - ox, boxes[m, 1] - oy, boxes[m, 2] - oz
+        rel[k, 3], rel[k, 4], rel[k, 5] = boxes[m, 3] - ox, boxes[m, 4] - oy, boxes[m, 5] - oz
+        rows[k] = m
+        for i in range(int(row_first[q]) // TILE_SIDE, int(row_last[q]) // TILE_SIDE + 1):
+            for j in range(int(col_first[q]) // TILE_SIDE, int(col_last[q]) // TILE_SIDE + 1):
+                t = i * blocks + j
+                lists[t, count[t]] = k
+                count[t] += 1
+        k += 1
+
+
+@njit_cached()
+def _cast_tiles(oz, dirs, rel, rows, count, lists, inv, best, slot):  # pragma: no cover - compiled
+    """First hits of a view's rays ``dirs [3, N]`` (float32, world, in :func:`ray_tiles` order) from a camera
+    at height ``oz``: the ground ``z = 0`` and, tile by tile, the boxes of its list (:func:`_view_candidates`).
+    Fills ``best [N]`` (ray distance, inf: none) and ``slot [N]`` (box row, ``_GROUND_SLOT`` or ``_NO_SLOT``);
+    ``inv [3, N]`` is scratch. The arithmetic and tie rules of :func:`raycast.cast_rays`; the loop over a
+    tile's rays has a fixed count, which the compiler vectorises."""
+    n_rays = dirs.shape[1]
+    eps, zero, one = np.float32(_EPS), np.float32(0.0), np.float32(1.0)
+    inf, ground = np.float32(np.inf), np.float32(0.0)
+    for a in range(3):
+        for r in range(n_rays):
+            d = dirs[a, r]
+            inv[a, r] = one / (eps if abs(d) < eps else d)
+    for r in range(n_rays):
+        dz = dirs[2, r]
+        t_g = max((ground - oz) / dz, zero) if dz > eps else inf
+        t_g = zero if oz >= ground else t_g
+        on_ground = t_g < inf
+        best[r] = t_g if on_ground else inf
+        slot[r] = _GROUND_SLOT if on_ground else _NO_SLOT
+    for t in range(count.shape[0]):
+        first, last = t * TILE_RAYS, (t + 1) * TILE_RAYS
+        inv_x, inv_y, inv_z = inv[0, first:last], inv[1, first:last], inv[2, first:last]
+        tile_best, tile_slot = best[first:last], slot[first:last]
+        for q in range(count[t]):
+            j = lists[t, q]
+            lx, ly, lz, hx, hy, hz = rel[j, 0], rel[j, 1], rel[j, 2], rel[j, 3], rel[j, 4], rel[j, 5]
+            row = np.int32(rows[j])
+            for r in range(TILE_RAYS):
+                t1, t2 = lx * inv_x[r], hx * inv_x[r]
+                near, far = min(t1, t2), max(t1, t2)
+                t1, t2 = ly * inv_y[r], hy * inv_y[r]
+                near, far = max(near, min(t1, t2)), min(far, max(t1, t2))
+                t1, t2 = lz * inv_z[r], hz * inv_z[r]
+                near, far = max(near, min(t1, t2)), min(far, max(t1, t2))
+                near = max(near, zero)
+                b, s = tile_best[r], tile_slot[r]
+                closer = (far >= near) & ((near < b) | ((near == b) & (s == _GROUND_SLOT)))
+                tile_best[r] = near if closer else b
+                tile_slot[r] = row if closer else s
 
 
 @njit_cached()
 def _render_kernel(
-    positions, rotations, view_axes, view_dirs, planar, boxes, classes, far, depth, semantic, hit
+    positions,
+    rotations,
+    view_axes,
+    view_dirs,
+    planar,
+    order,
+    resolution,
+    boxes,
+    classes,
+    far,
+    out_rows,
+    depth,
+    hit,
+    codes,
+    semantic,
+    metres,
 ):  # pragma: no cover - compiled
-    """Fills ``depth [P, V, R]`` (planar metres, ``far`` where nothing is closer), ``semantic [P, V, R]`` uint8
-    and ``hit [P, V, R]`` (box row, GROUND, MISS) of the poses ``positions [P, 3]`` / ``rotations [P, 3, 3]``
-    (body -> world) among ``boxes [M, 6]`` of classes ``classes [M]``; ``view_axes [V, 3, 3]`` and ``view_dirs
-    [V, 3, R]`` in the body frame, ``planar [V, R]`` the rays' cosines to their camera axis; ground at z = 0."""
+    """Renders the poses ``positions [P, 3]`` / ``rotations [P, 3, 3]`` (body -> world) among ``boxes [M, 6]`` of
+    classes ``classes [M]`` (ground at z = 0) into row ``out_rows[p]`` of the outputs ``[O, V, R]``:
+    ``semantic`` uint8 and, with ``metres``, ``depth`` (planar metres, ``far`` where nothing is closer) and
+    ``hit`` (box row, GROUND, MISS), else ``codes`` (OpenUAV's uint8 depth, as :func:`depth_to_uint8`).
+    ``view_axes [V, 3, 3]`` and ``view_dirs [V, 3, R]`` in the body frame and ``planar [V, R]`` (the rays'
+    cosines to their camera axis) are in the :func:`ray_tiles` order ``order`` of ``resolution``."""
     n_boxes, n_rays = boxes.shape[0], view_dirs.shape[2]
     centre = np.empty((n_boxes, 3), np.float32)
     radius = np.empty(n_boxes, np.float32)
@@ -92,23 +268,32 @@ def _render_kernel(
         radius[m] = np.float32(0.5) * np.sqrt(dx * dx + dy * dy + dz * dz)
         for a in range(3):
             centre[m, a] = np.float32(0.5) * (boxes[m, a] + boxes[m, a + 3])
-    rel_centre = np.empty((n_boxes, 3), np.float32)
-    candidates = np.empty(n_boxes, np.bool_)
-    rel, members = np.empty((n_boxes, 6), np.float32), np.empty(n_boxes, np.int64)
+    reach = np.float32(_SQRT3 * far + 1.0)
+    cand_centre, cand_radius = np.empty((3, n_boxes), np.float32), np.empty(n_boxes, np.float32)
+    cand_row, rows = np.empty(n_boxes, np.int64), np.empty(n_boxes, np.int64)
+    near, flags = np.empty(n_boxes, np.bool_), np.empty(n_boxes, np.bool_)
+    cam, picked, bounds = (
+        np.empty((3, n_boxes), np.float32),
+        np.empty(n_boxes, np.int64),
+        np.empty((4, n_boxes)),
+    )
+    rel = np.empty((n_boxes, 6), np.float32)
+    n_tiles = n_rays // TILE_RAYS
+    count, lists = np.zeros(n_tiles, np.int64), np.empty((n_tiles, n_boxes), np.int32)
     axes, dirs = np.empty((3, 3), np.float32), np.empty((3, n_rays), np.float32)
     inv, best, slot = (
         np.empty((3, n_rays), np.float32),
         np.empty(n_rays, np.float32),
         np.empty(n_rays, np.int32),
     )
-    t, idx = np.empty(n_rays, np.float32), np.empty(n_rays, np.int64)
-    far32 = np.float32(far)
+    slot_class = np.empty(n_boxes + 2, np.uint8)  # the class of slot s at s + 2
+    slot_class[_GROUND_SLOT + 2], slot_class[_NO_SLOT + 2] = SEMANTIC_GROUND, 0
+    slot_class[2:] = classes
+    far32, zero = np.float32(far), np.float32(0.0)
+    depth_max, scale = np.float32(_DEPTH_MAX), np.float32(_DEPTH_UINT8_SCALE)
     for p in range(positions.shape[0]):
-        ox, oy, oz = positions[p, 0], positions[p, 1], positions[p, 2]
-        rot = rotations[p]
-        for m in range(n_boxes):
-            for a in range(3):
-                rel_centre[m, a] = centre[m, a] - positions[p, a]
+        position, rot, o = positions[p], rotations[p], out_rows[p]
+        n = _pose_candidates(centre, radius, reach, position, near, cand_centre, cand_radius, cand_row)
         for v in range(view_axes.shape[0]):
             for a in range(3):  # world axes of the view: axes[a, j] = sum_b view_axes[v, a, b] * rot[j, b]
                 for j in range(3):
@@ -118,25 +303,48 @@ def _render_kernel(
                         + view_axes[v, a, 2] * rot[j, 2]
                     )
             for j in range(3):
+                body_x, body_y, body_z = view_dirs[v, 0], view_dirs[v, 1], view_dirs[v, 2]
+                rx, ry, rz = rot[j, 0], rot[j, 1], rot[j, 2]
+                world = dirs[j]
                 for r in range(n_rays):
-                    dirs[j, r] = (
-                        view_dirs[v, 0, r] * rot[j, 0]
-                        + view_dirs[v, 1, r] * rot[j, 1]
-                        + view_dirs[v, 2, r] * rot[j, 2]
-                    )
-            in_frustum(rel_centre, radius, axes, far32, candidates)
-            k = gather_candidates(boxes, candidates, ox, oy, oz, rel, members)
-            cast_rays(oz, dirs, rel, members, k, np.inf, 0.0, inv, best, slot, t, idx)
-            for r in range(n_rays):
-                z = t[r] * planar[v, r]
-                if z <= far32:
-                    depth[p, v, r], hit[p, v, r] = z, idx[r]
-                    if idx[r] >= 0:
-                        semantic[p, v, r] = classes[idx[r]]
-                    else:
-                        semantic[p, v, r] = SEMANTIC_GROUND if idx[r] == GROUND else 0
+                    world[r] = body_x[r] * rx + body_y[r] * ry + body_z[r] * rz
+            _view_candidates(
+                cand_centre,
+                cand_radius,
+                cand_row,
+                n,
+                axes,
+                far32,
+                boxes,
+                position,
+                resolution,
+                flags,
+                picked,
+                cam,
+                bounds,
+                rel,
+                rows,
+                count,
+                lists,
+            )
+            _cast_tiles(position[2], dirs, rel, rows, count, lists, inv, best, slot)
+            for r in range(
+                n_rays
+            ):  # slots are hit codes: a box row, GROUND (_GROUND_SLOT) or MISS (_NO_SLOT)
+                pixel, s = order[r], slot[r]
+                z = best[r] * planar[v, r]
+                inside = z <= far32
+                semantic[o, v, pixel] = slot_class[s + 2] if inside else SEMANTIC_NONE
+                d = z if inside else far32
+                if metres:
+                    depth[o, v, pixel], hit[o, v, pixel] = d, s if inside else MISS
                 else:
-                    depth[p, v, r], semantic[p, v, r], hit[p, v, r] = far32, SEMANTIC_NONE, MISS
+                    codes[o, v, pixel] = np.uint8(np.rint(min(max(d, zero), depth_max) * scale))
+
+
+_NO_DEPTH = np.empty((0, 0, 0), np.float32)  # outputs a kernel call does not write
+_NO_HIT = np.empty((0, 0, 0), np.int64)
+_NO_CODES = np.empty((0, 0, 0), np.uint8)
 
 
 @dataclass
@@ -171,6 +379,9 @@ class Renderer:
         dirs, planar = camera_rays(resolution)
         self.dirs = np.ascontiguousarray(dirs.numpy().transpose(0, 2, 1))  # [V, 3, R] body frame
         self.planar, self.axes = planar.numpy(), view_axes().numpy()
+        self._order = ray_tiles(resolution)
+        self._tiled_dirs = np.ascontiguousarray(self.dirs[:, :, self._order])
+        self._tiled_planar = np.ascontiguousarray(self.planar[:, self._order])
 
     @property
     def rays_per_pose(self) -> int:
@@ -184,21 +395,55 @@ class Renderer:
         p_count, res = len(positions), self.resolution
         rays = (p_count, len(schema.VIEWS), res * res)
         depth, sem, hit = np.empty(rays, np.float32), np.empty(rays, np.uint8), np.empty(rays, np.int64)
-        rot = quat_to_matrix(np.asarray(quats, np.float64)).astype(np.float32)  # [P, 3, 3] body -> world
-        boxes = np.ascontiguousarray(boxes, np.float32).reshape(-1, 6)
-        classes = np.ascontiguousarray(semantic, np.uint8).reshape(-1)
-        _render_kernel(
-            np.ascontiguousarray(positions, np.float32).reshape(-1, 3),
-            rot,
-            self.axes,
-            self.dirs,
-            self.planar,
-            boxes,
-            classes,
-            self.far,
-            depth,
-            sem,
-            hit,
-        )
+        self._run(positions, quats, boxes, semantic, np.arange(p_count), depth, hit, _NO_CODES, sem, True)
         shape = (p_count, len(schema.VIEWS), res, res)
         return Views(depth.reshape(shape), sem.reshape(shape), hit.reshape(shape))
+
+    def render_uint8(
+        self,
+        positions: np.ndarray,
+        quats: np.ndarray,
+        boxes: np.ndarray,
+        semantic: np.ndarray,
+        depth_out: np.ndarray,
+        semantic_out: np.ndarray,
+        rows: np.ndarray,
+    ) -> None:
+        """Writes the views of pose p (``positions [P, 3]`` / ``quats [P, 4]`` world, among ``boxes [M, 6]`` of
+        classes ``semantic [M]``) into row ``rows[p]`` of ``depth_out`` (OpenUAV's uint8 depth, the same as
+        ``depth_to_uint8(render(...).depth)``) and ``semantic_out``: uint8 ``[N, V, H, W]``, C-contiguous."""
+        res = self.resolution
+        shape = (len(depth_out), len(schema.VIEWS), res * res)
+        for out in (depth_out, semantic_out):
+            if out.dtype != np.uint8 or not out.flags.c_contiguous or out.size != np.prod(shape):
+                raise ValueError(
+                    f"render_uint8: outputs must be C-contiguous uint8 of {shape[0]} rows of views"
+                )
+        rows = np.asarray(rows, np.int64)
+        if rows.shape != (len(positions),) or (len(rows) and not 0 <= rows.min() <= rows.max() < shape[0]):
+            raise ValueError(
+                f"render_uint8: rows must be {len(positions)} indices of the {shape[0]} output rows"
+            )
+        codes, sem = depth_out.reshape(shape), semantic_out.reshape(shape)
+        self._run(positions, quats, boxes, semantic, rows, _NO_DEPTH, _NO_HIT, codes, sem, False)
+
+    def _run(self, positions, quats, boxes, semantic, rows, depth, hit, codes, sem, metres: bool) -> None:
+        rot = quat_to_matrix(np.asarray(quats, np.float64)).astype(np.float32)  # [P, 3, 3] body -> world
+        _render_kernel(
+            np.ascontiguousarray(positions, np.float32).reshape(-1, 3),
+            rot.reshape(-1, 3, 3),
+            self.axes,
+            self._tiled_dirs,
+            self._tiled_planar,
+            self._order,
+            self.resolution,
+            np.ascontiguousarray(boxes, np.float32).reshape(-1, 6),
+            np.ascontiguousarray(semantic, np.uint8).reshape(-1),
+            self.far,
+            np.asarray(rows, np.int64),
+            depth,
+            hit,
+            codes,
+            sem,
+            metres,
+        )

@@ -17,7 +17,7 @@ import numpy as np
 import torch
 
 from dynfly.data import schema
-from dynfly.data.episode import Episode, instruction_features, make_observations
+from dynfly.data.episode import Episode, difficulty_of, instruction_features, make_observations
 from dynfly.geometry import body_to_world, world_to_body, yaw_to_quat
 from dynfly.sim.city import City
 from dynfly.sim.detector import target_visible
@@ -27,6 +27,7 @@ from dynfly.sim.lockstep import (
     ChunkState,
     PerEpisode,
     progress_along,
+    reference_lengths,
     reference_waypoints,
 )
 from dynfly.sim.policies import ExpertPolicy
@@ -148,20 +149,7 @@ class ClosedLoopWorld:
             seen = self._seen(state, rows, groups, stop_distance)
             state.end_step(rows, pos, hit_now, seen)
             tick()
-        paths, commands = flown.split(), commanded.split()
-        return [
-            self._log(
-                episodes[r],
-                split,
-                paths[r],
-                commands[r],
-                END_REASONS[state.reason[r]] if state.reason[r] != RUNNING else "step_limit",
-                int(state.steps[r]),
-                int(state.collided_with[r]) if state.reason[r] == END_REASONS.index("collision") else None,
-                offset + r,
-            )
-            for r in range(n)
-        ]
+        return self._logs(episodes, state, flown, commanded, split, offset)
 
     def _observe(
         self,
@@ -176,20 +164,23 @@ class ClosedLoopWorld:
         ``[b, V, R, R]``) and the expert keys: the ``horizon`` reference points after the progress along it,
         which this advances, in the body frame."""
         pos = state.pos[rows]
+        past_pos, past_depth, past_count = state.history(rows)
         batch = make_observations(
             pos,
             quats,
             depth_u8,
             semantic,
-            state.past_pos[rows],
-            state.past_depth[rows],
-            state.past_count[rows],
+            past_pos,
+            past_depth,
+            past_count,
             state.instruction_ids[rows],
             start_positions=state.start_pos[rows],
             start_quats=state.start_quat[rows],
             instruction_numbers=(state.instruction_numbers[rows], state.instruction_numbers_mask[rows]),
         )
-        state.progress[rows] = progress_along(state.reference, rows, state.progress[rows], pos)
+        state.progress[rows] = progress_along(
+            state.reference, state.reference_len, rows, state.progress[rows], pos
+        )
         waypoints = reference_waypoints(
             state.reference, state.reference_len, rows, state.progress[rows], horizon
         )
@@ -207,8 +198,9 @@ class ClosedLoopWorld:
         semantic = np.empty_like(depth_u8)
         for name, local in groups:
             city = self.cities[name]
-            views = self.renderer.render(state.pos[rows[local]], quats[local], city.boxes, city.semantic)
-            depth_u8[local], semantic[local] = views.depth_uint8(), views.semantic
+            self.renderer.render_uint8(
+                state.pos[rows[local]], quats[local], city.boxes, city.semantic, depth_u8, semantic, local
+            )
         return depth_u8, semantic
 
     def _plan(
@@ -271,43 +263,58 @@ class ClosedLoopWorld:
             )
         return seen
 
-    def _log(
+    def _logs(
         self,
-        episode: Episode,
+        episodes: list[Episode],
+        state: ChunkState,
+        flown: PerEpisode,
+        commanded: PerEpisode,
         split: str,
-        path: np.ndarray,
-        cmd: np.ndarray,
-        reason: str,
-        steps: int,
-        hit: int | None,
-        index: int,
-    ) -> EpisodeLog:
-        city = self.cities[episode.map_name]
-        pts = np.concatenate([episode.reference, path])
-        lo, hi = pts[:, :2].min(0) - PLOT_MARGIN, pts[:, :2].max(0) + PLOT_MARGIN
-        near = (
-            (city.boxes[:, 3] >= lo[0])
-            & (city.boxes[:, 0] <= hi[0])
-            & (city.boxes[:, 4] >= lo[1])
-            & (city.boxes[:, 1] <= hi[1])
-        )
-        return EpisodeLog(
-            episode_id=episode.episode_id,
-            split=split,
-            difficulty=episode.difficulty,
-            reference=np.asarray(episode.reference, np.float64),
-            target_position=np.asarray(episode.target_position, np.float64),
-            flown=path,
-            commanded=cmd,
-            stopped=reason == "stop",
-            end_reason=reason,
-            steps=steps,
-            extras={
-                "map_name": episode.map_name,
-                "episode_index": index,
-                "collided_with": hit,
-                "boxes": city.boxes[near],
-                "box_semantic": city.semantic[near],
-                "target_box": city.boxes[int(episode.extras["target_box"])],
-            },
-        )
+        offset: int,
+    ) -> list[EpisodeLog]:
+        """The logs of the chunk's episodes once they have all ended; each keeps the boxes within
+        :data:`PLOT_MARGIN` of its reference and flown path (horizontally)."""
+        paths, path_lo, path_hi = flown.split_with_bounds()
+        commands = commanded.split()
+        lo = np.minimum(state.reference.min(axis=2), path_lo)[:, :2] - PLOT_MARGIN  # [n, 2]
+        hi = np.maximum(state.reference.max(axis=2), path_hi)[:, :2] + PLOT_MARGIN
+        near: list[np.ndarray] = [np.zeros(0, bool)] * len(episodes)  # [M] of each episode's map
+        for name, local in state.map_groups(np.arange(len(episodes))):
+            boxes = self.cities[name].boxes
+            masks = (
+                (boxes[:, 3] >= lo[local, None, 0])
+                & (boxes[:, 0] <= hi[local, None, 0])
+                & (boxes[:, 4] >= lo[local, None, 1])
+                & (boxes[:, 1] <= hi[local, None, 1])
+            )
+            for r, mask in zip(local.tolist(), masks, strict=True):
+                near[r] = mask
+        lengths = reference_lengths(state.reference, state.reference_len)
+        collision = END_REASONS.index("collision")
+        logs = []
+        for r, episode in enumerate(episodes):
+            city, reason = self.cities[episode.map_name], int(state.reason[r])
+            end = END_REASONS[reason] if reason != RUNNING else "step_limit"
+            logs.append(
+                EpisodeLog(
+                    episode_id=episode.episode_id,
+                    split=split,
+                    difficulty=difficulty_of(lengths[r]),
+                    reference=np.asarray(episode.reference, np.float64),
+                    target_position=np.asarray(episode.target_position, np.float64),
+                    flown=paths[r],
+                    commanded=commands[r],
+                    stopped=end == "stop",
+                    end_reason=end,
+                    steps=int(state.steps[r]),
+                    extras={
+                        "map_name": episode.map_name,
+                        "episode_index": offset + r,
+                        "collided_with": int(state.collided_with[r]) if reason == collision else None,
+                        "boxes": city.boxes[near[r]],
+                        "box_semantic": city.semantic[near[r]],
+                        "target_box": city.boxes[int(episode.extras["target_box"])],
+                    },
+                )
+            )
+        return logs

@@ -8,6 +8,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from dynfly.compiled import njit_cached
 from dynfly.sim.raycast import MISS, segment_collisions
 
 _MIN_HORIZONTAL = 1e-3  # metres of horizontal motion below which the heading is kept
@@ -48,49 +49,57 @@ def subdivide_segments(starts: np.ndarray, ends: np.ndarray, spacing: float) -> 
     return points, counts
 
 
-def _first_true(mask: np.ndarray) -> np.ndarray:
-    """``[B]`` index of the first True of each row of ``mask [B, k]``; ``k`` where a row has none."""
-    if mask.shape[1] == 0:
-        return np.zeros(len(mask), np.int64)
-    return np.where(mask.any(axis=1), mask.argmax(axis=1), mask.shape[1])
-
-
-def _last_true(mask: np.ndarray) -> np.ndarray:
-    """``[B]`` index of the last True of each row of ``mask [B, k]``; ``-1`` where a row has none."""
-    return mask.shape[1] - 1 - _first_true(mask[:, ::-1])
-
-
-def _headings(delta: np.ndarray, segment: np.ndarray, fallback: np.ndarray) -> np.ndarray:
-    """``[B]`` float64 heading ``atan2(dy, dx)`` of the motion ``delta [B, k, 3]`` of each drone's segment
-    ``segment [B]``; ``fallback [B]`` where ``segment`` is -1. libm's atan2 per drone: numpy's SIMD arctan2
-    differs from it in the last bit on some CPUs, which would make headings depend on the machine."""
-    out = fallback.astype(np.float64)
-    turned = np.flatnonzero(segment >= 0)
-    out[turned] = [math.atan2(dy, dx) for dx, dy, _ in delta[turned, segment[turned]].tolist()]
-    return out
-
-
-def _stop_at_first_collision(
-    starts: np.ndarray, ends: np.ndarray, boxes: np.ndarray, radius: float
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Cuts each drone's path of segments ``starts -> ends [B, k, 3]`` at its first contact with a box or the
-    ground: returns the segment ends (the contact point on the colliding segment), ``flown [B, k]`` (the
-    segments up to and including that one), ``collided [B]`` and ``hit [B]`` (box row, ``raycast.GROUND`` or
-    ``raycast.MISS``)."""
-    b_count, k = starts.shape[:2]
-    frac, idx = segment_collisions(starts.reshape(-1, 3), ends.reshape(-1, 3), boxes, radius)
-    frac, idx = frac.reshape(b_count, k), idx.reshape(b_count, k)
-    first_hit = _first_true(np.isfinite(frac))  # k: no collision
-    collided = first_hit < k
-    crashed = np.flatnonzero(collided)
-    at = first_hit[crashed]
-    a = starts[crashed, at]
-    ends = ends.copy()
-    ends[crashed, at] = a + frac[crashed, at][:, None] * (ends[crashed, at] - a)
-    hit = np.full(b_count, MISS, np.int64)
-    hit[crashed] = idx[crashed, at]
-    flown = np.arange(k) < np.minimum(first_hit + 1, k)[:, None]
-    return ends, flown, collided, hit
+@njit_cached()
+def _flight_kernel(positions, yaw, waypoints, frac, index, spacing, new_pos, new_yaw, collided, hit, counts):
+    """One step of :func:`fly` once the segments' first contacts are known (``frac`` / ``index [B * k]`` of
+    :func:`~dynfly.sim.raycast.segment_collisions`, segment after segment of drone after drone): fills the end
+    poses ``new_pos [B, 3]`` / ``new_yaw [B]``, ``collided`` / ``hit [B]`` and ``counts [B]`` (logged points
+    per drone) and returns the logged points ``[P, 3]``, with the float64 arithmetic of
+    :func:`subdivide_segments` and libm's atan2."""
+    n, k = waypoints.shape[0], waypoints.shape[1]
+    ends = np.empty((n, k, 3))
+    flown = np.zeros(n, np.int64)  # segments flown by each drone (up to and including a collision)
+    pieces = np.zeros((n, k), np.int64)
+    for b in range(n):
+        new_pos[b], new_yaw[b], collided[b], hit[b] = positions[b], yaw[b], False, MISS
+        start = positions[b]
+        for j in range(k):
+            end = waypoints[b, j]
+            f = frac[b * k + j]
+            if np.isfinite(f):  # stops at the contact point
+                for a in range(3):
+                    ends[b, j, a] = start[a] + f * (end[a] - start[a])
+                collided[b], hit[b] = True, index[b * k + j]
+            else:
+                ends[b, j] = end
+            dx, dy, dz = ends[b, j, 0] - start[0], ends[b, j, 1] - start[1], ends[b, j, 2] - start[2]
+            if dx * dx + dy * dy > _MIN_HORIZONTAL**2:
+                new_yaw[b] = math.atan2(dy, dx)
+            length = math.sqrt((dx * dx + dy * dy) + dz * dz)
+            if length >= 1e-9:
+                pieces[b, j] = int(max(1.0, math.ceil(length / spacing - 1e-9)))
+            new_pos[b] = ends[b, j]
+            flown[b] = j + 1
+            start = waypoints[b, j]
+            if collided[b]:
+                break
+    total = 0
+    for b in range(n):
+        counts[b] = 0
+        for j in range(flown[b]):
+            counts[b] += pieces[b, j]
+        total += counts[b]
+    points = np.empty((total, 3))
+    p = 0
+    for b in range(n):
+        for j in range(flown[b]):
+            start = positions[b] if j == 0 else waypoints[b, j - 1]
+            for piece in range(1, pieces[b, j] + 1):
+                share = piece / pieces[b, j]
+                for a in range(3):
+                    points[p, a] = start[a] + share * (ends[b, j, a] - start[a])
+                p += 1
+    return points
 
 
 def fly(
@@ -104,18 +113,25 @@ def fly(
     """Flies each drone from ``positions [B, 3]`` (heading ``yaw [B]``) through ``waypoints [B, k, 3]``
     (world) among ``boxes [M, 6]``; a drone touching a box or the ground (within ``radius``) stops at the
     contact point. The heading turns to the last flown segment with horizontal motion over
-    ``_MIN_HORIZONTAL``."""
-    path = np.concatenate([positions[:, None], waypoints], axis=1)  # [B, k + 1, 3]
-    starts = path[:, :-1]
-    ends, flown, collided, hit = _stop_at_first_collision(starts, path[:, 1:], boxes, radius)
-    delta = ends - starts
-    horizontal = flown & (delta[..., 0] * delta[..., 0] + delta[..., 1] * delta[..., 1] > _MIN_HORIZONTAL**2)
-    new_yaw = _headings(delta, _last_true(horizontal), yaw)
-    last = _last_true(flown)
-    moved = np.flatnonzero(last >= 0)
-    new_pos = positions.astype(np.float64)
-    new_pos[moved] = ends[moved, last[moved]]
-    points, counts = subdivide_segments(starts[flown], ends[flown], spacing)
-    drone = np.nonzero(flown)[0]  # the drone of each flown segment, in drone order
-    per_drone = np.bincount(drone, weights=counts, minlength=len(positions)).astype(np.int64)
-    return Flight(new_pos, new_yaw, points, per_drone, collided, hit)
+    ``_MIN_HORIZONTAL``. Logged points: :func:`subdivide_segments` of the flown segments."""
+    positions = np.ascontiguousarray(positions, np.float64)
+    waypoints = np.ascontiguousarray(waypoints, np.float64)
+    n, k = waypoints.shape[:2]
+    starts = np.concatenate([positions[:, None], waypoints], axis=1)[:, :-1]  # [B, k, 3]
+    frac, index = segment_collisions(starts.reshape(-1, 3), waypoints.reshape(-1, 3), boxes, radius, group=k)
+    new_pos, new_yaw = np.empty((n, 3)), np.empty(n)
+    collided, hit, counts = np.empty(n, bool), np.empty(n, np.int64), np.empty(n, np.int64)
+    points = _flight_kernel(
+        positions,
+        np.asarray(yaw, np.float64),
+        waypoints,
+        frac,
+        index,
+        float(spacing),
+        new_pos,
+        new_yaw,
+        collided,
+        hit,
+        counts,
+    )
+    return Flight(new_pos, new_yaw, points, counts, collided, hit)
