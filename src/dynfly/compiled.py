@@ -10,14 +10,19 @@ import numba
 import numpy as np
 
 
-def njit_cached(fastmath: bool | set[str] = False) -> Callable[[Callable[..., Any]], Callable[..., Any]]:
-    """``numba.njit(cache=True, nogil=True)``; where numba finds no writable cache directory, compiled per process."""
+def njit_cached(
+    fastmath: bool | set[str] = False, inline: str = "never"
+) -> Callable[[Callable[..., Any]], Callable[..., Any]]:
+    """``numba.njit(cache=True, nogil=True)``; where numba finds no writable cache directory, compiled per process.
+    ``inline="always"`` inlines a helper into the compiled functions that call it (so that the compiler sees its
+    callers' constant loop counts)."""
 
     def wrap(fn: Callable[..., Any]) -> Callable[..., Any]:
+        options = {"nogil": True, "fastmath": fastmath, "inline": inline}
         try:
-            return numba.njit(cache=True, nogil=True, fastmath=fastmath)(fn)
+            return numba.njit(cache=True, **options)(fn)
         except RuntimeError:  # no writable cache location next to the source
-            return numba.njit(cache=False, nogil=True, fastmath=fastmath)(fn)
+            return numba.njit(cache=False, **options)(fn)
 
     return wrap
 

@@ -27,6 +27,47 @@ def box_distance(points: np.ndarray, boxes: np.ndarray) -> np.ndarray:
     return np.linalg.norm(gap, axis=-1)
 
 
+@njit_cached(inline="always")
+def ground_first(oz, ground, dirs, inv, best, slot):  # pragma: no cover - compiled
+    """Starts the first-hit search of the rays ``dirs [3, R]`` (float32, world) from height ``oz``: fills ``inv
+    [3, R]`` with the reciprocal directions (``1 / eps`` for a component under ``eps``) and ``best [R]`` /
+    ``slot [R]`` with the ground plane ``z = ground`` as the first candidate (``_GROUND_SLOT``, distance 0 from
+    at or below it, inf / ``_NO_SLOT`` for a ray that never reaches it)."""
+    eps, zero, one, inf = np.float32(_EPS), np.float32(0.0), np.float32(1.0), np.float32(np.inf)
+    n_rays = dirs.shape[1]
+    for a in range(3):
+        for r in range(n_rays):
+            d = dirs[a, r]
+            inv[a, r] = one / (eps if abs(d) < eps else d)
+    for r in range(n_rays):
+        dz = dirs[2, r]
+        t_g = max((ground - oz) / dz, zero) if dz > eps else inf
+        t_g = zero if oz >= ground else t_g  # starts at / below the ground
+        on_ground = t_g < inf
+        best[r] = t_g if on_ground else inf
+        slot[r] = _GROUND_SLOT if on_ground else _NO_SLOT
+
+
+@njit_cached(inline="always")
+def slab_update(lx, ly, lz, hx, hy, hz, label, inv_x, inv_y, inv_z, best, slot, n_rays):  # pragma: no cover
+    """One box (bounds ``lx ly lz hx hy hz`` relative to the rays' origin) against the first ``n_rays`` rays (reciprocal
+    directions ``inv_x / inv_y / inv_z``): where the box is hit closer than ``best`` (or as close as the ground),
+    its distance goes to ``best`` and ``label`` to ``slot``. No loop-carried dependency: vectorised over rays."""
+    zero = np.float32(0.0)
+    for r in range(n_rays):
+        t1, t2 = lx * inv_x[r], hx * inv_x[r]
+        near, far = min(t1, t2), max(t1, t2)
+        t1, t2 = ly * inv_y[r], hy * inv_y[r]
+        near, far = max(near, min(t1, t2)), min(far, max(t1, t2))
+        t1, t2 = lz * inv_z[r], hz * inv_z[r]
+        near, far = max(near, min(t1, t2)), min(far, max(t1, t2))
+        near = max(near, zero)
+        b, s = best[r], slot[r]
+        closer = (far >= near) & ((near < b) | ((near == b) & (s == _GROUND_SLOT)))
+        best[r] = near if closer else b
+        slot[r] = label if closer else s
+
+
 @njit_cached()
 def cast_rays(
     oz, dirs, rel, members, k, t_max, ground, inv, best, slot, t_out, idx_out
@@ -37,36 +78,12 @@ def cast_rays(
     ``inv [3, R]``, ``best [R]`` float32 and ``slot [R]`` int32 are scratch. A ray starting inside a box hits
     it at ``t = 0``."""
     n_rays = dirs.shape[1]
-    eps, zero, one = np.float32(_EPS), np.float32(0.0), np.float32(1.0)
-    inf = np.float32(np.inf)
-    ground32, t_max32 = np.float32(ground), np.float32(t_max)
-    for a in range(3):
-        for r in range(n_rays):
-            d = dirs[a, r]
-            inv[a, r] = one / (eps if abs(d) < eps else d)
-    for r in range(n_rays):  # the ground is the first candidate; a box as close takes its place
-        dz = dirs[2, r]
-        t_g = max((ground32 - oz) / dz, zero) if dz > eps else inf
-        t_g = zero if oz >= ground32 else t_g  # starts at / below the ground
-        on_ground = t_g < inf
-        best[r] = t_g if on_ground else inf
-        slot[r] = _GROUND_SLOT if on_ground else _NO_SLOT
+    ground_first(oz, np.float32(ground), dirs, inv, best, slot)
     inv_x, inv_y, inv_z = inv[0], inv[1], inv[2]
     for j in range(k):
         lx, ly, lz, hx, hy, hz = rel[j, 0], rel[j, 1], rel[j, 2], rel[j, 3], rel[j, 4], rel[j, 5]
-        jj = np.int32(j)
-        for r in range(n_rays):  # no loop-carried dependency: vectorised over rays
-            t1, t2 = lx * inv_x[r], hx * inv_x[r]
-            near, far = min(t1, t2), max(t1, t2)
-            t1, t2 = ly * inv_y[r], hy * inv_y[r]
-            near, far = max(near, min(t1, t2)), min(far, max(t1, t2))
-            t1, t2 = lz * inv_z[r], hz * inv_z[r]
-            near, far = max(near, min(t1, t2)), min(far, max(t1, t2))
-            near = max(near, zero)
-            b, s = best[r], slot[r]
-            closer = (far >= near) & ((near < b) | ((near == b) & (s == _GROUND_SLOT)))
-            best[r] = near if closer else b
-            slot[r] = jj if closer else s
+        slab_update(lx, ly, lz, hx, hy, hz, np.int32(j), inv_x, inv_y, inv_z, best, slot, n_rays)
+    inf, t_max32 = np.float32(np.inf), np.float32(t_max)
     for r in range(n_rays):
         s = slot[r]
         idx = members[max(s, 0)] if s >= 0 else (GROUND if s == _GROUND_SLOT else MISS)

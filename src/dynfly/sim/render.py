@@ -31,7 +31,7 @@ import torch
 from dynfly.compiled import njit_cached
 from dynfly.data import schema
 from dynfly.geometry import quat_to_matrix
-from dynfly.sim.raycast import _EPS, _GROUND_SLOT, _NO_SLOT, MISS
+from dynfly.sim.raycast import _GROUND_SLOT, _NO_SLOT, MISS, ground_first, slab_update
 
 SEMANTIC_GROUND, SEMANTIC_NONE = (
     schema.SEMANTIC_GROUND,
@@ -199,20 +199,7 @@ def _cast_tiles(oz, dirs, rel, rows, count, lists, inv, best, slot):  # pragma: 
     Fills ``best [N]`` (ray distance, inf: none) and ``slot [N]`` (box row, ``_GROUND_SLOT`` or ``_NO_SLOT``);
     ``inv [3, N]`` is scratch. The arithmetic and tie rules of :func:`raycast.cast_rays`; the loop over a
     tile's rays has a fixed count, which the compiler vectorises."""
-    n_rays = dirs.shape[1]
-    eps, zero, one = np.float32(_EPS), np.float32(0.0), np.float32(1.0)
-    inf, ground = np.float32(np.inf), np.float32(0.0)
-    for a in range(3):
-        for r in range(n_rays):
-            d = dirs[a, r]
-            inv[a, r] = one / (eps if abs(d) < eps else d)
-    for r in range(n_rays):
-        dz = dirs[2, r]
-        t_g = max((ground - oz) / dz, zero) if dz > eps else inf
-        t_g = zero if oz >= ground else t_g
-        on_ground = t_g < inf
-        best[r] = t_g if on_ground else inf
-        slot[r] = _GROUND_SLOT if on_ground else _NO_SLOT
+    ground_first(oz, np.float32(0.0), dirs, inv, best, slot)
     for t in range(count.shape[0]):
         first, last = t * TILE_RAYS, (t + 1) * TILE_RAYS
         inv_x, inv_y, inv_z = inv[0, first:last], inv[1, first:last], inv[2, first:last]
@@ -221,18 +208,7 @@ def _cast_tiles(oz, dirs, rel, rows, count, lists, inv, best, slot):  # pragma: 
             j = lists[t, q]
             lx, ly, lz, hx, hy, hz = rel[j, 0], rel[j, 1], rel[j, 2], rel[j, 3], rel[j, 4], rel[j, 5]
             row = np.int32(rows[j])
-            for r in range(TILE_RAYS):
-                t1, t2 = lx * inv_x[r], hx * inv_x[r]
-                near, far = min(t1, t2), max(t1, t2)
-                t1, t2 = ly * inv_y[r], hy * inv_y[r]
-                near, far = max(near, min(t1, t2)), min(far, max(t1, t2))
-                t1, t2 = lz * inv_z[r], hz * inv_z[r]
-                near, far = max(near, min(t1, t2)), min(far, max(t1, t2))
-                near = max(near, zero)
-                b, s = tile_best[r], tile_slot[r]
-                closer = (far >= near) & ((near < b) | ((near == b) & (s == _GROUND_SLOT)))
-                tile_best[r] = near if closer else b
-                tile_slot[r] = row if closer else s
+            slab_update(lx, ly, lz, hx, hy, hz, row, inv_x, inv_y, inv_z, tile_best, tile_slot, TILE_RAYS)
 
 
 @njit_cached()
