@@ -7,7 +7,7 @@ import json
 import pytest
 
 from dynfly.bench.report import Report, Row, latency_row, skipped, speedup_row
-from dynfly.bench.timing import measure
+from dynfly.bench.timing import measure, measure_interleaved
 
 
 def test_measure_calls_warmup_plus_repeats_times_number():
@@ -16,6 +16,17 @@ def test_measure_calls_warmup_plus_repeats_times_number():
     assert len(calls) == 2 + 4 * 3
     assert t.number == 3 and len(t.samples) == 4
     assert t.best <= t.seconds and t.seconds > 0 and t.rate == pytest.approx(1 / t.seconds)
+
+
+def test_measure_interleaved_alternates_the_samples():
+    calls: list[str] = []
+    a, b = (lambda: calls.append("a")), (lambda: calls.append("b"))
+    t_a, t_b = measure_interleaved([a, b], repeats=3, warmup=2)
+    assert calls == ["a", "a", "b", "b"] + ["a", "b"] * 3
+    assert len(t_a.samples) == len(t_b.samples) == 3 and t_a.number == t_b.number == 1
+    assert t_a.best <= t_a.seconds and t_b.best <= t_b.seconds
+    with pytest.raises(ValueError, match="repeats"):
+        measure_interleaved([a], repeats=0)
 
 
 def test_measure_calibrates_number_to_the_sample_length():

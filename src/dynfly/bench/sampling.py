@@ -17,7 +17,7 @@ import torch
 from dynfly.bench.floors import copy_bandwidth, cpu_bf16_native, gemm_floor, record_gemms, roofline_floor
 from dynfly.bench.report import Row, latency_row, skipped, speedup_row
 from dynfly.bench.settings import BenchSettings
-from dynfly.bench.timing import measure
+from dynfly.bench.timing import measure, measure_interleaved
 from dynfly.types import Intent
 
 SECTION = "1 sampling"
@@ -144,8 +144,8 @@ def compile_rows(head, s: BenchSettings, dtypes: list[str]) -> list[Row]:
             fast()
             compile_s = time.perf_counter() - start
             reps = s.repeats if batch == 1 else max(2, s.repeats // 2)
-            t_eager = measure(eager, repeats=reps, warmup=s.warmup)
-            t_fast = measure(fast, repeats=reps, warmup=s.warmup)
+            # interleaved: inductor's compile workers start up in the background after the first compile
+            t_eager, t_fast = measure_interleaved([eager, fast], repeats=reps, warmup=s.warmup)
             details = {"compile_s": compile_s, "eager_ms": t_eager.seconds * 1e3}
             if batch == 1:
                 rows.append(

@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 import statistics
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 
@@ -66,3 +66,25 @@ def measure(
         wait()
         samples.append((time.perf_counter() - start) / number)
     return Timing(statistics.median(samples), min(samples), tuple(samples), number)
+
+
+def measure_interleaved(
+    fns: Sequence[Callable[[], object]],
+    *,
+    repeats: int = 5,
+    warmup: int = 1,
+    sync: Callable[[], None] | None = None,
+) -> list[Timing]:
+    """Time several functions side by side, one call per sample, their samples interleaved (``a b a b ...``)
+    after ``warmup`` untimed calls of each: a change in the machine's load during the run (another process, a
+    compiler's worker pool starting up) falls on all of them alike instead of on whichever ran then."""
+    if repeats < 1:
+        raise ValueError(f"measure_interleaved: repeats must be >= 1, got {repeats}")
+    for fn in fns:
+        for _ in range(warmup):
+            fn()
+    samples: list[list[float]] = [[] for _ in fns]
+    for _ in range(repeats):
+        for i, fn in enumerate(fns):
+            samples[i].append(measure(fn, repeats=1, warmup=0, number=1, sync=sync).seconds)
+    return [Timing(statistics.median(s), min(s), tuple(s), 1) for s in samples]
