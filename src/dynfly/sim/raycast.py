@@ -15,7 +15,7 @@ from dynfly.compiled import njit_cached
 
 MISS = -1
 GROUND = -2
-_NO_SLOT, _GROUND_SLOT = -1, -2  # per-ray state of the slab loop: no hit yet / the ground; >= 0: a candidate
+NO_SLOT, GROUND_SLOT = -1, -2  # per-ray state of the slab loop: no hit yet / the ground; >= 0: a candidate
 _EPS = 1e-9
 
 
@@ -31,8 +31,8 @@ def box_distance(points: np.ndarray, boxes: np.ndarray) -> np.ndarray:
 def ground_first(oz, ground, dirs, inv, best, slot):  # pragma: no cover - compiled
     """Starts the first-hit search of the rays ``dirs [3, R]`` (float32, world) from height ``oz``: fills ``inv
     [3, R]`` with the reciprocal directions (``1 / eps`` for a component under ``eps``) and ``best [R]`` /
-    ``slot [R]`` with the ground plane ``z = ground`` as the first candidate (``_GROUND_SLOT``, distance 0 from
-    at or below it, inf / ``_NO_SLOT`` for a ray that never reaches it)."""
+    ``slot [R]`` with the ground plane ``z = ground`` as the first candidate (``GROUND_SLOT``, distance 0 from
+    at or below it, inf / ``NO_SLOT`` for a ray that never reaches it)."""
     eps, zero, one, inf = np.float32(_EPS), np.float32(0.0), np.float32(1.0), np.float32(np.inf)
     n_rays = dirs.shape[1]
     for a in range(3):
@@ -45,7 +45,7 @@ def ground_first(oz, ground, dirs, inv, best, slot):  # pragma: no cover - compi
         t_g = zero if oz >= ground else t_g  # starts at / below the ground
         on_ground = t_g < inf
         best[r] = t_g if on_ground else inf
-        slot[r] = _GROUND_SLOT if on_ground else _NO_SLOT
+        slot[r] = GROUND_SLOT if on_ground else NO_SLOT
 
 
 @njit_cached(inline="always")
@@ -63,7 +63,7 @@ def slab_update(lx, ly, lz, hx, hy, hz, label, inv_x, inv_y, inv_z, best, slot, 
         near, far = max(near, min(t1, t2)), min(far, max(t1, t2))
         near = max(near, zero)
         b, s = best[r], slot[r]
-        closer = (far >= near) & ((near < b) | ((near == b) & (s == _GROUND_SLOT)))
+        closer = (far >= near) & ((near < b) | ((near == b) & (s == GROUND_SLOT)))
         best[r] = near if closer else b
         slot[r] = label if closer else s
 
@@ -86,7 +86,7 @@ def cast_rays(
     inf, t_max32 = np.float32(np.inf), np.float32(t_max)
     for r in range(n_rays):
         s = slot[r]
-        idx = members[max(s, 0)] if s >= 0 else (GROUND if s == _GROUND_SLOT else MISS)
+        idx = members[max(s, 0)] if s >= 0 else (GROUND if s == GROUND_SLOT else MISS)
         beyond = best[r] > t_max32
         t_out[r] = inf if beyond else best[r]
         idx_out[r] = MISS if beyond else idx

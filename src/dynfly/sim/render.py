@@ -31,7 +31,7 @@ import torch
 from dynfly.compiled import njit_cached
 from dynfly.data import schema
 from dynfly.geometry import quat_to_matrix
-from dynfly.sim.raycast import _GROUND_SLOT, _NO_SLOT, MISS, ground_first, slab_update
+from dynfly.sim.raycast import GROUND_SLOT, MISS, NO_SLOT, ground_first, slab_update
 
 SEMANTIC_GROUND, SEMANTIC_NONE = (
     schema.SEMANTIC_GROUND,
@@ -196,7 +196,7 @@ def _view_candidates(
 def _cast_tiles(oz, dirs, rel, rows, count, lists, inv, best, slot):  # pragma: no cover - compiled
     """First hits of a view's rays ``dirs [3, N]`` (float32, world, in :func:`ray_tiles` order) from a camera
     at height ``oz``: the ground ``z = 0`` and, tile by tile, the boxes of its list (:func:`_view_candidates`).
-    Fills ``best [N]`` (ray distance, inf: none) and ``slot [N]`` (box row, ``_GROUND_SLOT`` or ``_NO_SLOT``);
+    Fills ``best [N]`` (ray distance, inf: none) and ``slot [N]`` (box row, ``GROUND_SLOT`` or ``NO_SLOT``);
     ``inv [3, N]`` is scratch. The arithmetic and tie rules of :func:`raycast.cast_rays`; the loop over a
     tile's rays has a fixed count, which the compiler vectorises."""
     ground_first(oz, np.float32(0.0), dirs, inv, best, slot)
@@ -263,7 +263,7 @@ def _render_kernel(
         np.empty(n_rays, np.int32),
     )
     slot_class = np.empty(n_boxes + 2, np.uint8)  # the class of slot s at s + 2
-    slot_class[_GROUND_SLOT + 2], slot_class[_NO_SLOT + 2] = SEMANTIC_GROUND, 0
+    slot_class[GROUND_SLOT + 2], slot_class[NO_SLOT + 2] = SEMANTIC_GROUND, 0
     slot_class[2:] = classes
     far32, zero = np.float32(far), np.float32(0.0)
     depth_max, scale = np.float32(_DEPTH_MAX), np.float32(_DEPTH_UINT8_SCALE)
@@ -304,9 +304,7 @@ def _render_kernel(
                 lists,
             )
             _cast_tiles(position[2], dirs, rel, rows, count, lists, inv, best, slot)
-            for r in range(
-                n_rays
-            ):  # slots are hit codes: a box row, GROUND (_GROUND_SLOT) or MISS (_NO_SLOT)
+            for r in range(n_rays):  # slots are hit codes: a box row, GROUND (GROUND_SLOT) or MISS (NO_SLOT)
                 pixel, s = order[r], slot[r]
                 z = best[r] * planar[v, r]
                 inside = z <= far32
