@@ -1,5 +1,5 @@
 """The lockstep state's array helpers against per-episode brute force: the history rings, the per-episode
-split of logged rows with their bounds, and the reference lengths (bit for bit, they set the difficulty)."""
+split of logged rows with their bounds, and the progress along the padded references."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from dynfly.data.episode import Episode, instruction_features
-from dynfly.sim.lockstep import ChunkState, PerEpisode, pad_references, progress_along, reference_lengths
+from dynfly.sim.lockstep import ChunkState, PerEpisode, pad_references, progress_along
 
 
 def _episode(rng: np.random.Generator, length: int) -> Episode:
@@ -75,13 +75,6 @@ def test_per_episode_split_and_bounds():
     assert all(np.array_equal(a, b) for a, b in zip(gathered.split(), parts, strict=True))
     empty, lo, hi = PerEpisode(2).split_with_bounds()
     assert [p.shape for p in empty] == [(0, 3), (0, 3)] and np.isposinf(lo).all() and np.isneginf(hi).all()
-
-
-def test_reference_lengths_are_the_episode_lengths_bit_for_bit():
-    rng = np.random.default_rng(1)
-    episodes = [_episode(rng, n) for n in [1, 2, 3, 7, 8, 9, 17, 127, 128, 129, 130, 257, 300, 611]]
-    padded, lengths = pad_references([e.reference for e in episodes])
-    assert reference_lengths(padded, lengths) == [e.length for e in episodes]
 
 
 def test_progress_is_the_first_nearest_reference_point_from_the_progress_on():

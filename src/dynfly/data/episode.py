@@ -46,16 +46,11 @@ class Episode:
 
     @property
     def difficulty(self) -> str:
-        return difficulty_of(self.length)
+        return "easy" if self.length <= EASY_MAX_LENGTH else "hard"
 
     @property
     def n_frames(self) -> int:
         return len(self.image_index)
-
-
-def difficulty_of(length: float) -> str:
-    """OpenUAV's difficulty of an episode whose reference path is ``length`` metres long."""
-    return "easy" if length <= EASY_MAX_LENGTH else "hard"
 
 
 def expert_waypoints(reference: np.ndarray, log_index: int, horizon: int) -> np.ndarray:

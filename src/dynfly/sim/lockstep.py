@@ -159,14 +159,6 @@ def pad_references(references: Sequence[np.ndarray]) -> tuple[np.ndarray, np.nda
     return padded, lengths
 
 
-def reference_lengths(reference: np.ndarray, lengths: np.ndarray) -> list[float]:
-    """The length in metres of each padded reference of ``reference [n, 3, Lmax]`` (as :func:`pad_references`,
-    true lengths ``lengths [n]``): the same floats as :attr:`~dynfly.data.episode.Episode.length`."""
-    dx, dy, dz = np.diff(reference, axis=2).transpose(1, 0, 2)  # [n, Lmax - 1] each
-    steps = np.sqrt((dx * dx + dy * dy) + dz * dz)  # np.linalg.norm's floats, in its order
-    return [float(steps[e, : n - 1].sum()) for e, n in enumerate(lengths.tolist())]
-
-
 def progress_along(
     reference: np.ndarray, lengths: np.ndarray, rows: np.ndarray, progress: np.ndarray, positions: np.ndarray
 ) -> np.ndarray:

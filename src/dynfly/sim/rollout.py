@@ -17,7 +17,7 @@ import numpy as np
 import torch
 
 from dynfly.data import schema
-from dynfly.data.episode import Episode, difficulty_of, instruction_features, make_observations
+from dynfly.data.episode import Episode, instruction_features, make_observations
 from dynfly.geometry import body_to_world, world_to_body, yaw_to_quat
 from dynfly.sim.city import City
 from dynfly.sim.detector import target_visible
@@ -27,7 +27,6 @@ from dynfly.sim.lockstep import (
     ChunkState,
     PerEpisode,
     progress_along,
-    reference_lengths,
     reference_waypoints,
 )
 from dynfly.sim.policies import ExpertPolicy
@@ -289,7 +288,6 @@ class ClosedLoopWorld:
             )
             for r, mask in zip(local.tolist(), masks, strict=True):
                 near[r] = mask
-        lengths = reference_lengths(state.reference, state.reference_len)
         collision = END_REASONS.index("collision")
         logs = []
         for r, episode in enumerate(episodes):
@@ -299,7 +297,7 @@ class ClosedLoopWorld:
                 EpisodeLog(
                     episode_id=episode.episode_id,
                     split=split,
-                    difficulty=difficulty_of(lengths[r]),
+                    difficulty=episode.difficulty,
                     reference=np.asarray(episode.reference, np.float64),
                     target_position=np.asarray(episode.target_position, np.float64),
                     flown=paths[r],
