@@ -7,7 +7,7 @@ import math
 import numpy as np
 
 from dynfly.sim.raycast import GROUND, MISS, segment_collisions
-from dynfly.sim.uav import fly, subdivide_segments
+from dynfly.sim.uav import fly
 
 WALL = np.array([[20.0, -10.0, -30.0, 22.0, 10.0, 0.0]])
 
@@ -55,20 +55,21 @@ def test_uav_free_flight_yaw_and_hover():
     np.testing.assert_allclose(flight.positions[0], [0.0, 3.0, -7.0])
     np.testing.assert_allclose(flight.yaw[0], np.pi / 2)  # east; the vertical segment keeps it
     assert len(flight.logged[0]) == 3 + 2  # 3 m east in 1 m pieces, no duplicate for the hover, 2 m up
-    points, counts = subdivide_segments(np.zeros((1, 3)), np.zeros((1, 3)), 1.0)
-    assert points.shape == (0, 3) and counts.tolist() == [0]
 
 
-def _fly_one_by_one(position, yaw, waypoints, frac, idx, spacing):
-    """One drone, segment after segment: the flight ``fly`` computes for all drones at once, given the
-    collision ``frac [k]`` / ``idx [k]`` of its segments."""
-    pos, heading, hit, logged = position, yaw, MISS, []
-    for j, end in enumerate(waypoints):
+def _fly_alone(position, yaw, waypoints, boxes, radius, spacing):
+    """One drone by brute force: segment by segment (each tested alone), stop at the first contact, heading
+    from the last flown segment with more than a millimetre of horizontal motion (math.atan2), a point at
+    most ``spacing`` apart along each flown segment (none for a hover). Returns ``(position, heading,
+    collided, hit, logged [m, 3])``."""
+    pos, heading, hit, logged = np.asarray(position, np.float64), float(yaw), MISS, []
+    for end in waypoints:
         start = pos
-        if np.isfinite(frac[j]):
-            end, hit = start + frac[j] * (end - start), idx[j]
+        frac, idx = segment_collisions(start[None], end[None], boxes, radius)
+        if np.isfinite(frac[0]):
+            end, hit = start + frac[0] * (end - start), int(idx[0])
         d = end - start
-        if d[0] ** 2 + d[1] ** 2 > 1e-3**2:  # more than a millimetre of horizontal motion
+        if d[0] ** 2 + d[1] ** 2 > 1e-3**2:
             heading = math.atan2(d[1], d[0])
         length = math.sqrt(d[0] ** 2 + d[1] ** 2 + d[2] ** 2)
         if length >= 1e-9:
@@ -95,11 +96,9 @@ def test_uav_flies_all_drones_as_one_by_one():
         waypoints = start[:, None] + np.cumsum(moves, axis=1)
         yaw = rng.uniform(-np.pi, np.pi, b)
         flight = fly(start, yaw, waypoints, boxes, radius=0.5, spacing=spacing)
-        path = np.concatenate([start[:, None], waypoints], axis=1)
-        frac, idx = segment_collisions(path[:, :-1].reshape(-1, 3), path[:, 1:].reshape(-1, 3), boxes, 0.5)
         for i in range(b):
-            pos, heading, collided, hit, logged = _fly_one_by_one(
-                start[i], yaw[i], waypoints[i], frac.reshape(b, k)[i], idx.reshape(b, k)[i], spacing
+            pos, heading, collided, hit, logged = _fly_alone(
+                start[i], yaw[i], waypoints[i], boxes, 0.5, spacing
             )
             np.testing.assert_array_equal(flight.positions[i], pos)
             assert flight.yaw[i] == heading
@@ -111,24 +110,6 @@ def test_uav_flies_all_drones_as_one_by_one():
         kinds["vertical"] += int(((moves[..., :2] == 0).all(-1) & (moves[..., 2] != 0)).sum())
         assert flight.logged_points.shape == (flight.logged_counts.sum(), 3)
     assert all(count > 3 for count in kinds.values()), kinds
-
-
-def _fly_one(position, yaw, waypoints, boxes, radius, spacing):
-    """One drone by brute force: segment by segment (each tested alone), stop at the first contact, heading
-    from the last flown segment with horizontal motion (math.atan2), points by subdivide_segments."""
-    start, heading, points, hit = np.asarray(position, np.float64), float(yaw), [], MISS
-    for end in waypoints:
-        frac, idx = segment_collisions(start[None], end[None], boxes, radius)
-        stop = start + frac[0] * (end - start) if np.isfinite(frac[0]) else end
-        dx, dy = stop[0] - start[0], stop[1] - start[1]
-        if dx * dx + dy * dy > 1e-3**2:
-            heading = math.atan2(dy, dx)
-        points.append(subdivide_segments(start[None], stop[None], spacing)[0])
-        start = stop
-        if np.isfinite(frac[0]):
-            hit = int(idx[0])
-            break
-    return start, heading, np.concatenate([np.zeros((0, 3)), *points]), hit
 
 
 def test_uav_fleet_flies_each_drone_as_alone():
@@ -145,7 +126,7 @@ def test_uav_fleet_flies_each_drone_as_alone():
     logged = flight.logged
     assert 10 < flight.collided.sum() < n and (flight.hit[~flight.collided] == MISS).all()
     for b in range(n):
-        end, heading, points, hit = _fly_one(positions[b], yaw[b], waypoints[b], boxes, 0.5, 0.7)
+        end, heading, _, hit, points = _fly_alone(positions[b], yaw[b], waypoints[b], boxes, 0.5, 0.7)
         np.testing.assert_array_equal(flight.positions[b], end, err_msg=f"drone {b}")
         assert flight.yaw[b] == heading and flight.hit[b] == hit and flight.collided[b] == (hit != MISS), b
         np.testing.assert_array_equal(logged[b], points, err_msg=f"drone {b}")

@@ -34,28 +34,13 @@ class Flight:
         return np.split(self.logged_points, np.cumsum(self.logged_counts)[:-1])
 
 
-def subdivide_segments(starts: np.ndarray, ends: np.ndarray, spacing: float) -> tuple[np.ndarray, np.ndarray]:
-    """Points along the segments ``starts [S, 3] -> ends [S, 3]``: of each, the points after its start up to
-    and including its end, at most ``spacing`` apart (none where start == end). Returns ``points [P, 3]``
-    (segment after segment) and ``counts [S]``."""
-    delta = ends - starts
-    length = np.linalg.norm(delta, axis=-1)
-    pieces = np.maximum(1.0, np.ceil(length / spacing - 1e-9))
-    counts = np.where(length < 1e-9, 0, pieces).astype(np.int64)
-    segment = np.repeat(np.arange(len(starts)), counts)
-    first = np.cumsum(counts) - counts  # index of each segment's first point
-    piece = np.arange(len(segment)) - first[segment] + 1  # 1 .. counts within the segment
-    points = starts[segment] + (piece / counts[segment])[:, None] * delta[segment]
-    return points, counts
-
-
 @njit_cached()
 def _flight_kernel(positions, yaw, waypoints, frac, index, spacing, new_pos, new_yaw, collided, hit, counts):
     """One step of :func:`fly` once the segments' first contacts are known (``frac`` / ``index [B * k]`` of
     :func:`~dynfly.sim.raycast.segment_collisions`, segment after segment of drone after drone): fills the end
     poses ``new_pos [B, 3]`` / ``new_yaw [B]``, ``collided`` / ``hit [B]`` and ``counts [B]`` (logged points
-    per drone) and returns the logged points ``[P, 3]``, with the float64 arithmetic of
-    :func:`subdivide_segments` and libm's atan2."""
+    per drone) and returns the logged points ``[P, 3]``: of each flown segment, the points after its start up to
+    and including its end, at most ``spacing`` apart (none for a hover); float64, libm's atan2."""
     n, k = waypoints.shape[0], waypoints.shape[1]
     ends = np.empty((n, k, 3))
     flown = np.zeros(n, np.int64)  # segments flown by each drone (up to and including a collision)
@@ -113,7 +98,7 @@ def fly(
     """Flies each drone from ``positions [B, 3]`` (heading ``yaw [B]``) through ``waypoints [B, k, 3]``
     (world) among ``boxes [M, 6]``; a drone touching a box or the ground (within ``radius``) stops at the
     contact point. The heading turns to the last flown segment with horizontal motion over
-    ``_MIN_HORIZONTAL``. Logged points: :func:`subdivide_segments` of the flown segments."""
+    ``_MIN_HORIZONTAL``. Logged points: every ``spacing`` metres (at most) along the flown segments."""
     positions = np.ascontiguousarray(positions, np.float64)
     waypoints = np.ascontiguousarray(waypoints, np.float64)
     n, k = waypoints.shape[:2]
