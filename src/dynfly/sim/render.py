@@ -330,9 +330,6 @@ class Views:
     semantic: np.ndarray
     hit: np.ndarray
 
-    def depth_uint8(self) -> np.ndarray:
-        return depth_to_uint8(self.depth)
-
 
 def depth_to_uint8(depth: np.ndarray) -> np.ndarray:
     """Metres -> OpenUAV's uint8 (``round(metres * 2.55)`` after clipping at ``DEPTH_MAX``)."""
