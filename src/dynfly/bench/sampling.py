@@ -25,6 +25,8 @@ BATCH1_TARGET = 0.67  # within 1.5x of the floor
 LARGE_BATCH_TARGET = 0.7  # of the measured GEMM rate
 CUDA_GRAPH_BUDGET_MS = 3.0
 CUDA_BF16_TARGET = 50_000.0  # trajectories / s
+#: how the rows name each ``inference_dtype``
+DTYPE_TAGS = {"float32": "fp32", "bfloat16": "bf16"}
 
 
 def paper_head(s: BenchSettings, **kwargs):
@@ -92,7 +94,7 @@ def _floor(head, s: BenchSettings, batch: int, dtype: str):
 def cpu_rows(head, s: BenchSettings, dtype: str) -> list[Row]:
     """Batch-1 latency vs the roofline floor and large-batch throughput vs the GEMM rate, for one weight dtype."""
     head.inference_dtype = dtype
-    tag = "fp32" if dtype == "float32" else "bf16"
+    tag = DTYPE_TAGS[dtype]
     rows = []
     with torch.inference_mode(False):
         t1 = measure(_generate_fn(head, s, 1), repeats=s.repeats, warmup=s.warmup + 1)
@@ -132,7 +134,7 @@ def compile_rows(head, s: BenchSettings, dtypes: list[str]) -> list[Row]:
     batch, for each weight dtype; the first call's compile time goes into the details."""
     rows = []
     for dtype in dtypes:
-        tag = "fp32" if dtype == "float32" else "bf16"
+        tag = DTYPE_TAGS[dtype]
         eager_head = copy.deepcopy(head)
         eager_head.inference_dtype = dtype
         compiled_head = copy.deepcopy(eager_head)
@@ -178,7 +180,7 @@ def compile_rows(head, s: BenchSettings, dtypes: list[str]) -> list[Row]:
 def _compile_skipped(s: BenchSettings, dtypes: list[str]) -> list[Row]:
     rows = []
     for dtype in dtypes:
-        tag = "fp32" if dtype == "float32" else "bf16"
+        tag = DTYPE_TAGS[dtype]
         rows.append(skipped(SECTION, f"batch-1 latency {tag} torch.compile", "ms", "opt-in: pass --compile"))
         rows.append(
             skipped(
