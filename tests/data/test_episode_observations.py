@@ -132,7 +132,9 @@ def test_batched_history_by_hand():
     )
     assert obs[schema.HISTORY_MASK].tolist() == [[False, True, True]]
     np.testing.assert_allclose(obs[schema.HISTORY][0], [[0, 0, 0], [0, -10, -2], [-5, 0, 0]], atol=1e-5)
-    np.testing.assert_allclose(obs[schema.HISTORY_DEPTH][0, :, 0, 0, 0], [0.0, 20.0, 100.0], rtol=1e-6)
+    # history depth stays in codes: the first entry is no past frame, so zero
+    assert obs[schema.HISTORY_DEPTH].dtype == np.uint8
+    assert obs[schema.HISTORY_DEPTH][0, :, 0, 0, 0].tolist() == [0, 51, 255]
     np.testing.assert_allclose(obs[schema.DEPTH][0, :, 0, 0], 40.0, rtol=1e-6)
     # 10 m west of the start (facing north): 10 m to its left, turned right by 90 degrees
     np.testing.assert_allclose(obs[schema.ODOMETRY][0], [0, -10, 0, math.pi / 2], atol=1e-5)

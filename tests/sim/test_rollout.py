@@ -9,6 +9,7 @@ import torch
 
 from dynfly.data import schema
 from dynfly.data.episode import Episode, instruction_features, make_observation
+from dynfly.front_ends.encoders import depth_code_metres
 from dynfly.geometry import body_to_world, yaw_to_quat
 from dynfly.sim.policies import ForwardPolicy
 from dynfly.sim.render import Renderer, depth_to_uint8
@@ -298,7 +299,9 @@ def test_closed_loop_progress_waypoints_and_history_by_brute_force(tiny_source):
             for slot, past in zip(range(history - k, history), range(s - k, s)):
                 past_row = seen[past][schema.EPISODE].tolist().index(e)
                 np.testing.assert_allclose(
-                    seen[s][schema.HISTORY_DEPTH][row, slot], seen[past][schema.DEPTH][past_row], rtol=1e-6
+                    depth_code_metres(seen[s][schema.HISTORY_DEPTH][row, slot]),
+                    seen[past][schema.DEPTH][past_row],
+                    rtol=1e-6,
                 )
     assert len(jumps) > 3  # the progress advanced by varying amounts, not the same every step
 

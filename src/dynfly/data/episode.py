@@ -92,10 +92,9 @@ def _parsed_instruction(
     return tokenize(text, length, vocab), numbers(text, schema.INSTRUCTION_NUMBERS_K)
 
 
-#: metres of every uint8 depth value: the current views divide in float32, the history views in float64 and then
-#: round to float32 (lookup tables give the same floats as those divisions, at a fraction of their cost).
+#: metres of every uint8 depth value of the current views, divided in float32 (a lookup table gives the same
+#: floats as the division, at a fraction of its cost).
 _VIEW_METRES = np.arange(256, dtype=np.float32) / np.float32(schema.DEPTH_UINT8_SCALE)
-_HISTORY_METRES = (np.arange(256) / schema.DEPTH_UINT8_SCALE).astype(np.float32)
 
 
 def history_mask(past_count: np.ndarray, history: int) -> np.ndarray:
@@ -136,11 +135,11 @@ def make_observations(
     body = world_to_body(past_positions, positions, quats)  # [B, history, 3]
     hist = np.where(mask[..., None], body, 0).astype(np.float32)
     if past_depth_u8 is None:
-        hist_depth = np.zeros((len(positions), history, *depth_u8.shape[1:]), np.float32)
+        hist_depth = np.zeros((len(positions), history, *depth_u8.shape[1:]), np.uint8)
     else:
-        hist_depth = lookup_uint8(_HISTORY_METRES, past_depth_u8)
+        hist_depth = np.array(past_depth_u8, np.uint8)
         if not mask.all():
-            hist_depth[~mask] = 0.0
+            hist_depth[~mask] = 0
     values, flags = instruction_numbers
     return {
         schema.DEPTH: lookup_uint8(_VIEW_METRES, depth_u8),

@@ -20,7 +20,9 @@ DEPTH = "depth"  # float32 [B, V, H, W]  metres, clipped at DEPTH_MAX
 SEMANTIC = "semantic"  # uint8 [B, V, H, W]  class ids (see SEMANTIC_* below; embeddings cast them to long)
 HISTORY = "history"  # float32 [B, K, 3]  past K image-frame positions in the current body frame, oldest first
 HISTORY_MASK = "history_mask"  # bool [B, K]  which history entries exist (early frames have fewer)
-HISTORY_DEPTH = "history_depth"  # float32 [B, K, V, H, W]  depth views at those past frames (zeros if absent)
+# uint8 [B, K, V, H, W]: the depth views at those past frames as stored codes (metres * DEPTH_UINT8_SCALE, 0 if
+# absent), a quarter of float32's bytes for the largest key; dynfly.front_ends.encoders.depth_code_metres converts
+HISTORY_DEPTH = "history_depth"
 INSTRUCTION = "instruction"  # int64 [B, L]  hashed word ids of the instruction, 0 = padding
 # float32 [B, K]: the numbers written in the instruction, in order (e.g. the yaw angle to the trajectory end in
 # degrees, positive right), K = INSTRUCTION_NUMBERS_K, 0-padded; INSTRUCTION_NUMBERS_MASK bool [B, K] marks them

@@ -1,7 +1,8 @@
 """Small neural blocks shared by the learned front-ends (views, instruction, pose history, memory, read-out).
 
 Every block works at width ``dim`` (the front-end's ``context_dim``) and accepts views of any ``H x W``.
-Depth is in metres (clipped at :data:`dynfly.data.schema.DEPTH_MAX`); semantic ids are small ints.
+Depth is in metres (clipped at :data:`dynfly.data.schema.DEPTH_MAX`), or uint8 codes where the schema stores them
+(``history_depth``, converted by :func:`depth_code_metres`); semantic ids are small ints.
 """
 
 from __future__ import annotations
@@ -15,6 +16,18 @@ from dynfly.data import schema
 
 #: semantic ids are clamped into ``[0, SEMANTIC_CLASSES)`` before the embedding.
 SEMANTIC_CLASSES = 32
+
+
+#: metres of every uint8 depth code, ``code / DEPTH_UINT8_SCALE`` computed in float64 and rounded to float32.
+_CODE_METRES = (torch.arange(256, dtype=torch.float64) / schema.DEPTH_UINT8_SCALE).float()
+
+
+def depth_code_metres(codes: Tensor) -> Tensor:
+    """uint8 depth codes ``[...]`` (metres * ``DEPTH_UINT8_SCALE``, as ``history_depth`` and OpenUAV's depth PNGs
+    hold them) -> float32 metres ``[...]``, on the codes' device."""
+    if codes.dtype != torch.uint8:
+        raise TypeError(f"depth_code_metres: expected uint8 depth codes, got {codes.dtype}")
+    return _CODE_METRES.to(codes.device)[codes.long()]
 
 
 def normalise_depth(depth: Tensor) -> Tensor:
@@ -192,10 +205,10 @@ class AttentionReadout(nn.Module):
 class SlotMemory(nn.Module):
     """A fixed number of learned memory slots summarising past frames.
 
-    frames ``[B, K, V, H, W]`` past depth (metres) + mask ``[B, K]`` -> slots ``[B, S, dim]``. Each past frame is
-    encoded into one token (its depth views, a linear map of the concatenated view tokens, plus a frame-age
-    embedding); the slots cross-attend to the present frames plus one learned "no memory" token, so a sample with
-    no history still gets a finite memory.
+    frames ``[B, K, V, H, W]`` past depth (uint8 codes as ``history_depth`` holds them, or float metres) + mask
+    ``[B, K]`` -> slots ``[B, S, dim]``. Each past frame is encoded into one token (its depth views, a linear map of
+    the concatenated view tokens, plus a frame-age embedding); the slots cross-attend to the present frames plus
+    one learned "no memory" token, so a sample with no history still gets a finite memory.
     """
 
     def __init__(self, dim: int, slots: int = 4, history: int = 4, channels: int = 8, heads: int = 4) -> None:
@@ -215,7 +228,8 @@ class SlotMemory(nn.Module):
             raise ValueError(
                 f"front_end.history={self.history} but history_depth has {k} frames (set data.history to match)"
             )
-        views = self.views(frames)  # [B, K, V, dim]
+        depth = depth_code_metres(frames) if frames.dtype == torch.uint8 else frames
+        views = self.views(depth)  # [B, K, V, dim]
         if v < len(schema.VIEWS):
             views = torch.cat([views, views.new_zeros(b, k, len(schema.VIEWS) - v, views.shape[-1])], dim=2)
         tokens = self.frame(views.flatten(2)) + self.age  # [B, K, dim]
