@@ -1,11 +1,14 @@
-"""The shared compiled helpers: the uint8 lookup kernel against numpy's fancy indexing."""
+"""The shared compiled helpers: the uint8 lookup kernel against numpy's fancy indexing, and the split of a
+kernel's items over threads."""
 
 from __future__ import annotations
+
+import threading
 
 import numpy as np
 import pytest
 
-from dynfly.compiled import lookup_uint8
+from dynfly.compiled import lookup_uint8, split_over_threads
 
 
 def test_lookup_equals_fancy_indexing_for_every_shape_and_code():
@@ -24,3 +27,32 @@ def test_lookup_rejects_other_codes_or_tables():
         lookup_uint8(np.zeros(256, np.float32), np.zeros(3, np.int64))
     with pytest.raises(ValueError, match=r"\[256\]"):
         lookup_uint8(np.zeros(10, np.float32), np.zeros(3, np.uint8))
+
+
+@pytest.mark.parametrize(
+    ("count", "threads", "parts"), [(100, 3, 3), (100, 1, 1), (20, 4, 2), (7, 4, 1), (0, 2, 1)]
+)
+def test_split_covers_every_item_once_in_parts_of_the_minimum_size(count, threads, parts):
+    seen = []
+    lock = threading.Lock()
+
+    def run(start: int, stop: int) -> None:
+        with lock:
+            seen.append((start, stop, threading.get_ident()))
+
+    split_over_threads(run, count, min_items=8, threads=threads)
+    assert len(seen) == parts
+    assert sorted(i for a, b, _ in seen for i in range(a, b)) == list(range(count))
+    assert all(b - a >= min(8, count) for a, b, _ in seen)
+    # the last part runs in the calling thread, the others in the pool's
+    mine = [(a, b) for a, b, who in seen if who == threading.get_ident()]
+    assert mine == [(count * (parts - 1) // parts, count)]
+
+
+def test_split_raises_what_a_part_raised():
+    def run(start: int, stop: int) -> None:
+        if start == 0:
+            raise RuntimeError(f"part {start}-{stop} failed")
+
+    with pytest.raises(RuntimeError, match="part 0-50 failed"):
+        split_over_threads(run, 100, min_items=8, threads=2)

@@ -101,22 +101,55 @@ def _render_in_child(args):
 
     torch.set_num_threads(1)  # as DataLoader workers do: GNU OpenMP's pool does not survive a fork
     pos, quat, boxes, classes = args
-    return Renderer(8).render(pos, quat, boxes, classes).depth
+    return Renderer(8, threads=2).render(pos, quat, boxes, classes).depth
 
 
 def test_rendering_works_in_a_process_forked_after_rendering():
-    """DataLoader workers and multiprocessing pools fork: the renderer (and torch) must keep working there."""
+    """DataLoader workers and multiprocessing pools fork: the renderer (and torch) must keep working there, its
+    render threads included (the parent's are not copied into the child)."""
     import multiprocessing
 
     city = generate_city("T", 200.0, [4, 7])
-    pos = np.array([[50.0, 60.0, -10.0], [120.0, 80.0, -25.0]])
-    quat = yaw_to_quat(np.array([0.3, -2.0]))
-    here = (
-        Renderer(8).render(pos, quat, city.boxes, city.semantic).depth
-    )  # compiled kernels loaded in the parent
+    rng = np.random.default_rng(3)
+    pos = np.column_stack([rng.uniform(20, 180, 40), rng.uniform(20, 180, 40), -rng.uniform(3, 30, 40)])
+    quat = yaw_to_quat(rng.uniform(-np.pi, np.pi, 40))
+    # compiled kernels loaded and render threads started in the parent
+    here = Renderer(8, threads=2).render(pos, quat, city.boxes, city.semantic).depth
     with multiprocessing.get_context("fork").Pool(1) as pool:
-        there = pool.map(_render_in_child, [(pos, quat, city.boxes, city.semantic)])[0]
+        there = pool.map_async(_render_in_child, [(pos, quat, city.boxes, city.semantic)]).get(timeout=120)[0]
     np.testing.assert_array_equal(here, there)
+
+
+@pytest.mark.parametrize("threads", [2, 3])
+def test_threads_share_the_poses_and_render_the_same_views(threads):
+    city = generate_city("T", 200.0, [5, 7])
+    rng = np.random.default_rng(threads)
+    n = 50
+    pos = np.column_stack([rng.uniform(0, 200, n), rng.uniform(0, 200, n), -rng.uniform(1, 40, n)])
+    quat = yaw_to_quat(rng.uniform(-np.pi, np.pi, n))
+    alone, shared = Renderer(8, threads=1), Renderer(8, threads=threads)
+    one, many = (
+        alone.render(pos, quat, city.boxes, city.semantic),
+        shared.render(pos, quat, city.boxes, city.semantic),
+    )
+    for field in ("depth", "semantic", "hit"):
+        np.testing.assert_array_equal(getattr(one, field), getattr(many, field), err_msg=field)
+    # the closed loop's uint8 path, into scattered output rows
+    rows = rng.permutation(n + 10)[:n]
+    outputs = []
+    for renderer in (alone, shared):
+        depth_u8 = np.zeros((n + 10, 5, 8, 8), np.uint8)
+        sem = np.zeros_like(depth_u8)
+        renderer.render_uint8(pos, quat, city.boxes, city.semantic, depth_u8, sem, rows)
+        outputs.append((depth_u8, sem))
+    np.testing.assert_array_equal(outputs[0][0], outputs[1][0])
+    np.testing.assert_array_equal(outputs[0][1], outputs[1][1])
+    np.testing.assert_array_equal(outputs[0][0][rows], depth_to_uint8(one.depth))
+
+
+def test_render_threads_must_be_positive():
+    with pytest.raises(ValueError, match="threads must be >= 1"):
+        Renderer(8, threads=0)
 
 
 def _random_poses(rng: np.random.Generator, city, n: int) -> tuple[np.ndarray, np.ndarray]:

@@ -28,7 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from dynfly.compiled import njit_cached
+from dynfly.compiled import njit_cached, split_over_threads
 from dynfly.data import schema
 from dynfly.geometry import quat_to_matrix
 from dynfly.sim.raycast import GROUND_SLOT, MISS, NO_SLOT, ground_first, slab_update
@@ -41,6 +41,8 @@ _DEPTH_MAX, _DEPTH_UINT8_SCALE = schema.DEPTH_MAX, schema.DEPTH_UINT8_SCALE
 TILE_SIDE = 4
 TILE_RAYS = TILE_SIDE * TILE_SIDE
 _CULL_SLACK = 0.02  # metres added to bounding spheres before culling, far above float32 rounding
+#: poses a render thread takes at least (one pose at the embedded 16 x 16 costs ~10 us, a thread hand-off ~20 us)
+MIN_POSES_PER_THREAD = 8
 _SQRT3 = 1.7321  # > sqrt(3): a ray whose planar depth is d has gone at most sqrt(3) d in a FOV-90 view
 
 #: camera axes (forward, right, down) in the body frame, in :data:`schema.VIEWS` order.
@@ -340,13 +342,19 @@ def depth_to_uint8(depth: np.ndarray) -> np.ndarray:
 class Renderer:
     """Renders the five views of many poses in one call against one city's boxes.
 
-    ``resolution``: H = W pixels per view (OpenUAV stores 256; the embedded default is 16).
+    ``resolution``: H = W pixels per view (OpenUAV stores 256; the embedded default is 16). ``threads``: how many
+    threads share a call's poses (:data:`MIN_POSES_PER_THREAD` at least each); None follows torch's intra-op
+    thread count (``torch.set_num_threads``), so the policy and the renderer use the same cores.
     """
 
-    def __init__(self, resolution: int = 16, far: float = schema.DEPTH_MAX) -> None:
+    def __init__(
+        self, resolution: int = 16, far: float = schema.DEPTH_MAX, threads: int | None = None
+    ) -> None:
         if resolution < 1:
             raise ValueError(f"render resolution must be >= 1, got {resolution}")
-        self.resolution, self.far = resolution, far
+        if threads is not None and threads < 1:
+            raise ValueError(f"render threads must be >= 1 (or None: torch's thread count), got {threads}")
+        self.resolution, self.far, self.threads = resolution, far, threads
         dirs, planar = camera_rays(resolution)
         self.dirs = np.ascontiguousarray(dirs.numpy().transpose(0, 2, 1))  # [V, 3, R] body frame
         self.planar, self.axes = planar.numpy(), view_axes().numpy()
@@ -399,22 +407,33 @@ class Renderer:
         self._run(positions, quats, boxes, semantic, rows, _NO_DEPTH, _NO_HIT, codes, sem, False)
 
     def _run(self, positions, quats, boxes, semantic, rows, depth, hit, codes, sem, metres: bool) -> None:
-        rot = quat_to_matrix(np.asarray(quats, np.float64)).astype(np.float32)  # [P, 3, 3] body -> world
-        _render_kernel(
-            np.ascontiguousarray(positions, np.float32).reshape(-1, 3),
-            rot.reshape(-1, 3, 3),
-            self.axes,
-            self._tiled_dirs,
-            self._tiled_planar,
-            self._order,
-            self.resolution,
-            np.ascontiguousarray(boxes, np.float32).reshape(-1, 6),
-            np.ascontiguousarray(semantic, np.uint8).reshape(-1),
-            self.far,
-            np.asarray(rows, np.int64),
-            depth,
-            hit,
-            codes,
-            sem,
-            metres,
-        )
+        """Renders the poses in parts over ``self.threads`` (each pose's pixels are computed alone, so the views
+        are the same however the poses are split)."""
+        rot = (
+            quat_to_matrix(np.asarray(quats, np.float64)).astype(np.float32).reshape(-1, 3, 3)
+        )  # body -> world
+        positions = np.ascontiguousarray(positions, np.float32).reshape(-1, 3)
+        boxes = np.ascontiguousarray(boxes, np.float32).reshape(-1, 6)
+        semantic, rows = np.ascontiguousarray(semantic, np.uint8).reshape(-1), np.asarray(rows, np.int64)
+
+        def run(start: int, stop: int) -> None:
+            _render_kernel(
+                positions[start:stop],
+                rot[start:stop],
+                self.axes,
+                self._tiled_dirs,
+                self._tiled_planar,
+                self._order,
+                self.resolution,
+                boxes,
+                semantic,
+                self.far,
+                rows[start:stop],
+                depth,
+                hit,
+                codes,
+                sem,
+                metres,
+            )
+
+        split_over_threads(run, len(positions), MIN_POSES_PER_THREAD, self.threads)
