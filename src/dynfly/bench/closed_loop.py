@@ -8,7 +8,7 @@ steps; the tiny ``debug=fast`` sizes under ``--smoke``) on every batch, as a rea
 expert's waypoints nudged by 1% of its output, so every episode lasts as long as a competent policy's whatever the
 (untrained) weights. A second row flies the expert policy alone, which measures the loop itself (rendering,
 observation assembly, flight, bookkeeping) without the model. Rates are medians over repeated rollouts after a
-warm-up one. Target: lockstep >= 20x per episode-step.
+warm-up one, the two sides' rollouts interleaved. Target: lockstep >= 20x per episode-step.
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ import torch
 
 from dynfly.bench.report import Row, speedup_row
 from dynfly.bench.settings import BenchSettings
-from dynfly.bench.timing import measure
+from dynfly.bench.timing import measure_interleaved
 
 SECTION = "5 closed loop"
 TARGET = 20.0
@@ -42,14 +42,10 @@ class NudgedExpertPolicy:
         return batch[schema.WAYPOINTS].float() + 0.01 * self.module.plan(batch).float()
 
 
-def _episode_steps_per_s(
-    world, policy, episodes, batch_size: int, s: BenchSettings, repeats: int
-) -> tuple[float, int]:
-    """Median episode-steps per second over ``repeats`` rollouts (after one warm-up), and the steps of one."""
-    steps = 0
+def _rollout_fn(world, policy, episodes, batch_size: int, s: BenchSettings, steps: dict[str, int], key: str):
+    """A call that flies ``episodes`` ``batch_size`` at a time and records their episode-steps in ``steps[key]``."""
 
     def fly() -> None:
-        nonlocal steps
         logs = world.rollout(
             policy,
             episodes,
@@ -58,10 +54,9 @@ def _episode_steps_per_s(
             horizon=s.horizon,
             progress=False,
         )
-        steps = int(sum(log.steps for log in logs))
+        steps[key] = int(sum(log.steps for log in logs))
 
-    timing = measure(fly, repeats=repeats, warmup=1, number=1)
-    return steps / timing.seconds, steps
+    return fly
 
 
 def run(s: BenchSettings) -> list[Row]:
@@ -81,10 +76,17 @@ def run(s: BenchSettings) -> list[Row]:
     }
     rows = []
     for label, policy in policies.items():
-        rate_single, steps_single = _episode_steps_per_s(world, policy, single, 1, s, s.repeats)
-        rate_lock, steps_lock = _episode_steps_per_s(
-            world, policy, lockstep, s.lockstep_episodes, s, max(2, s.repeats // 2)
+        steps: dict[str, int] = {}
+        # interleaved, one rollout each per sample: a change in the machine's load falls on both sides alike
+        t_single, t_lock = measure_interleaved(
+            [
+                _rollout_fn(world, policy, single, 1, s, steps, "single"),
+                _rollout_fn(world, policy, lockstep, s.lockstep_episodes, s, steps, "lockstep"),
+            ],
+            repeats=s.repeats,
         )
+        rate_single, steps_single = steps["single"] / t_single.seconds, steps["single"]
+        rate_lock, steps_lock = steps["lockstep"] / t_lock.seconds, steps["lockstep"]
         rows.append(
             speedup_row(
                 SECTION,
