@@ -7,6 +7,7 @@ import functools
 import time
 
 import numpy as np
+import torch
 
 from dynfly.bench.report import Row
 from dynfly.bench.settings import BenchSettings
@@ -99,6 +100,7 @@ def run(s: BenchSettings) -> list[Row]:
                 "rays": rays,
                 "boxes": len(city.boxes),
                 "poses_per_s": poses / t.seconds,
+                "threads": torch.get_num_threads(),  # the renderer's default
             },
         )
     )

@@ -409,9 +409,8 @@ class Renderer:
     def _run(self, positions, quats, boxes, semantic, rows, depth, hit, codes, sem, metres: bool) -> None:
         """Renders the poses in parts over ``self.threads`` (each pose's pixels are computed alone, so the views
         are the same however the poses are split)."""
-        rot = (
-            quat_to_matrix(np.asarray(quats, np.float64)).astype(np.float32).reshape(-1, 3, 3)
-        )  # body -> world
+        rot = quat_to_matrix(np.asarray(quats, np.float64)).astype(np.float32)  # [P, 3, 3] body -> world
+        rot = rot.reshape(-1, 3, 3)
         positions = np.ascontiguousarray(positions, np.float32).reshape(-1, 3)
         boxes = np.ascontiguousarray(boxes, np.float32).reshape(-1, 6)
         semantic, rows = np.ascontiguousarray(semantic, np.uint8).reshape(-1), np.asarray(rows, np.int64)
