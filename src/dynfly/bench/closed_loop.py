@@ -63,7 +63,7 @@ def run(s: BenchSettings) -> list[Row]:
     from dynfly.bench.world import small_world
     from dynfly.sim.rollout import ClosedLoopWorld
 
-    cities, splits, _ = small_world(s.world_episodes)
+    cities, splits = small_world(s.world_episodes)
     world = ClosedLoopWorld({c.name: c for c in cities})
     pool = [e for eps in splits.values() for e in eps]
     lockstep = [pool[i % len(pool)] for i in range(s.lockstep_episodes)]

@@ -4,7 +4,6 @@ from episodes, and depth / semantic rendering by ray casting (rays per second). 
 from __future__ import annotations
 
 import functools
-import time
 
 import numpy as np
 import torch
@@ -35,21 +34,22 @@ def small_world_config(episodes_per_split: int):
 
 
 @functools.lru_cache(maxsize=2)
-def small_world(episodes_per_split: int) -> tuple[list, dict, float]:
-    """``(cities, splits, seconds)`` of :func:`small_world_config`, generated once per process."""
+def small_world(episodes_per_split: int) -> tuple[list, dict]:
+    """``(cities, splits)`` of :func:`small_world_config`, generated once per process."""
     from dynfly.sim.source import generate
 
-    start = time.perf_counter()
-    cities, splits = generate(small_world_config(episodes_per_split))
-    return cities, splits, time.perf_counter() - start
+    return generate(small_world_config(episodes_per_split))
 
 
 def run(s: BenchSettings) -> list[Row]:
     from dynfly.data.episode import EpisodeDataset
     from dynfly.sim.render import Renderer
+    from dynfly.sim.source import generate
 
     config = small_world_config(s.world_episodes)
-    cities, splits, gen_s = small_world(s.world_episodes)
+    cities, splits = small_world(s.world_episodes)
+    # after a warm-up generation: the first one in a process also loads the compiled kernels
+    gen_s = measure(lambda: generate(config), repeats=max(1, s.repeats // 2), warmup=1, number=1).seconds
     episodes = [e for eps in splits.values() for e in eps]
     frames = sum(e.n_frames for e in episodes)
     rows = [
