@@ -9,7 +9,15 @@ from dynfly.data import schema
 from dynfly.geometry import quat_to_matrix, yaw_to_quat
 from dynfly.sim.city import generate_city
 from dynfly.sim.raycast import GROUND, MISS, cast_rays
-from dynfly.sim.render import TILE_RAYS, TILE_SIDE, Renderer, camera_rays, depth_to_uint8, ray_tiles
+from dynfly.sim.render import (
+    MIN_POSES_PER_THREAD,
+    TILE_RAYS,
+    TILE_SIDE,
+    Renderer,
+    camera_rays,
+    depth_to_uint8,
+    ray_tiles,
+)
 
 FRONT, REAR, LEFT, RIGHT, DOWN = range(5)
 
@@ -111,8 +119,9 @@ def test_rendering_works_in_a_process_forked_after_rendering():
 
     city = generate_city("T", 200.0, [4, 7])
     rng = np.random.default_rng(3)
-    pos = np.column_stack([rng.uniform(20, 180, 40), rng.uniform(20, 180, 40), -rng.uniform(3, 30, 40)])
-    quat = yaw_to_quat(rng.uniform(-np.pi, np.pi, 40))
+    n = 2 * MIN_POSES_PER_THREAD  # enough for two render threads
+    pos = np.column_stack([rng.uniform(20, 180, n), rng.uniform(20, 180, n), -rng.uniform(3, 30, n)])
+    quat = yaw_to_quat(rng.uniform(-np.pi, np.pi, n))
     # compiled kernels loaded and render threads started in the parent
     here = Renderer(8, threads=2).render(pos, quat, city.boxes, city.semantic).depth
     with multiprocessing.get_context("fork").Pool(1) as pool:
@@ -121,10 +130,19 @@ def test_rendering_works_in_a_process_forked_after_rendering():
 
 
 @pytest.mark.parametrize("threads", [2, 3])
-def test_threads_share_the_poses_and_render_the_same_views(threads):
+def test_threads_share_the_poses_and_render_the_same_views(threads, monkeypatch):
+    from dynfly.sim import render
+
+    parts = []
+    kernel = render._render_kernel
+    monkeypatch.setattr(
+        render,
+        "_render_kernel",
+        lambda positions, *rest: parts.append(len(positions)) or kernel(positions, *rest),
+    )
     city = generate_city("T", 200.0, [5, 7])
     rng = np.random.default_rng(threads)
-    n = 50
+    n = 3 * MIN_POSES_PER_THREAD + 5  # enough for three render threads
     pos = np.column_stack([rng.uniform(0, 200, n), rng.uniform(0, 200, n), -rng.uniform(1, 40, n)])
     quat = yaw_to_quat(rng.uniform(-np.pi, np.pi, n))
     alone, shared = Renderer(8, threads=1), Renderer(8, threads=threads)
@@ -132,6 +150,9 @@ def test_threads_share_the_poses_and_render_the_same_views(threads):
         alone.render(pos, quat, city.boxes, city.semantic),
         shared.render(pos, quat, city.boxes, city.semantic),
     )
+    # one kernel call for the single thread, one per part (in any order) for the others
+    assert parts[0] == n
+    assert sorted(parts[1:]) == sorted(n * (k + 1) // threads - n * k // threads for k in range(threads))
     for field in ("depth", "semantic", "hit"):
         np.testing.assert_array_equal(getattr(one, field), getattr(many, field), err_msg=field)
     # the closed loop's uint8 path, into scattered output rows

@@ -41,8 +41,9 @@ _DEPTH_MAX, _DEPTH_UINT8_SCALE = schema.DEPTH_MAX, schema.DEPTH_UINT8_SCALE
 TILE_SIDE = 4
 TILE_RAYS = TILE_SIDE * TILE_SIDE
 _CULL_SLACK = 0.02  # metres added to bounding spheres before culling, far above float32 rounding
-#: poses a render thread takes at least (one pose at the embedded 16 x 16 costs ~10 us, a thread hand-off ~20 us)
-MIN_POSES_PER_THREAD = 8
+#: poses a render thread takes at least: at the embedded 16 x 16 (~10 us a pose) two threads are even with one at
+#: ~48 poses on the 2-core development machine (waking a worker costs ~0.2 ms there), 1.4x faster at 64, 1.7x at 256
+MIN_POSES_PER_THREAD = 32
 _SQRT3 = 1.7321  # > sqrt(3): a ray whose planar depth is d has gone at most sqrt(3) d in a FOV-90 view
 
 #: camera axes (forward, right, down) in the body frame, in :data:`schema.VIEWS` order.
