@@ -10,7 +10,6 @@ import math
 
 import numpy as np
 
-from dynfly.data import schema
 from dynfly.data.episode import Episode
 from dynfly.geometry import quat_to_yaw
 from dynfly.sim.catalog import CATEGORIES
@@ -146,9 +145,7 @@ def render(episodes: list[Episode], city: City, renderer: Renderer) -> None:
         return
     pos = np.concatenate([e.reference[e.image_index] for e in episodes])
     quat = np.concatenate([e.orientation[e.image_index] for e in episodes])
-    res = renderer.resolution
-    depth_u8 = np.empty((len(pos), len(schema.VIEWS), res, res), np.uint8)
-    semantic = np.empty_like(depth_u8)
+    depth_u8, semantic = renderer.uint8_views(len(pos))
     renderer.render_uint8(pos, quat, city.boxes, city.semantic, depth_u8, semantic, np.arange(len(pos)))
     start = 0
     for e in episodes:

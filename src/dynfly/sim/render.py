@@ -379,6 +379,11 @@ class Renderer:
         shape = (p_count, len(schema.VIEWS), res, res)
         return Views(depth.reshape(shape), sem.reshape(shape), hit.reshape(shape))
 
+    def uint8_views(self, count: int) -> tuple[np.ndarray, np.ndarray]:
+        """Empty ``(depth, semantic)`` outputs for :meth:`render_uint8`: uint8 ``[count, V, H, W]`` each."""
+        depth = np.empty((count, len(schema.VIEWS), self.resolution, self.resolution), np.uint8)
+        return depth, np.empty_like(depth)
+
     def render_uint8(
         self,
         positions: np.ndarray,
@@ -391,7 +396,8 @@ class Renderer:
     ) -> None:
         """Writes the views of pose p (``positions [P, 3]`` / ``quats [P, 4]`` world, among ``boxes [M, 6]`` of
         classes ``semantic [M]``) into row ``rows[p]`` of ``depth_out`` (OpenUAV's uint8 depth, the same as
-        ``depth_to_uint8(render(...).depth)``) and ``semantic_out``: uint8 ``[N, V, H, W]``, C-contiguous."""
+        ``depth_to_uint8(render(...).depth)``) and ``semantic_out``: uint8 ``[N, V, H, W]``, C-contiguous (as
+        :meth:`uint8_views` makes them)."""
         res = self.resolution
         shape = (len(depth_out), len(schema.VIEWS), res * res)
         for out in (depth_out, semantic_out):

@@ -192,9 +192,7 @@ class ClosedLoopWorld:
     ) -> tuple[np.ndarray, np.ndarray]:
         """``(depth uint8, semantic) [b, V, R, R]`` of the episodes ``rows`` at their poses (positions
         ``state.pos[rows]``, ``quats [b, 4]``)."""
-        res = self.renderer.resolution
-        depth_u8 = np.empty((len(rows), len(schema.VIEWS), res, res), np.uint8)
-        semantic = np.empty_like(depth_u8)
+        depth_u8, semantic = self.renderer.uint8_views(len(rows))
         for name, local in groups:
             city = self.cities[name]
             self.renderer.render_uint8(
