@@ -86,7 +86,11 @@ def test_smoke_cli_writes_every_row(tmp_path: Path, session_tmp: Path):
         "7 peak memory",
     }
     sampling = {r["name"] for r in data["rows"] if r["section"] == "1 sampling"}
-    assert {"batch-1 latency fp32", "batch-16 throughput fp32"} <= sampling
+    assert {
+        "batch-1 latency fp32",
+        "batch-16 throughput fp32",
+        "batch-1 latency fp32 native blocks",
+    } <= sampling
     assert "JSON report" in proc.stdout
 
 

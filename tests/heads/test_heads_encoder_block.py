@@ -77,9 +77,10 @@ def test_packed_block_equals_the_plain_block(dtype: torch.dtype, atol: float) ->
 def test_packs_are_dropped_by_copies_and_moves_and_skipped_while_tracing() -> None:
     block = PreNormEncoderBlock(D, HEADS).eval()
     block.pack(rows_hint=TOKENS)
-    assert copy.deepcopy(block)._packed is None
+    block(torch.randn(TOKENS, D), TOKENS)  # builds the native block's snapshot where it is used
+    assert copy.deepcopy(block)._packed is None and copy.deepcopy(block)._native is None
     block.to(torch.float64)
-    assert block._packed is None
+    assert block._packed is None and block._native is None
     head = SplineDiTHead(CONTEXT_DIM, HORIZON, **TINY).eval()
     assert head.inference_net().blocks[0]._packed is not None
     seen = []

@@ -12,6 +12,7 @@ from heads_helpers import CONTEXT_DIM, HORIZON, TINY, expert_waypoints
 
 from dynfly.heads import SplineDiTHead
 from dynfly.motion import bspline
+from dynfly.native import small_rows
 from dynfly.types import Intent
 
 #: fast (hoisted, batched-over-the-grid) sampler vs the eager one, fp32: only summation order differs
@@ -102,6 +103,27 @@ def test_bf16_inference_is_close_to_fp32(conditioning: str) -> None:
     assert set(head.state_dict()) == {k for k, _ in head.named_parameters()}
     with torch.inference_mode():  # the way Lightning runs validation / prediction
         torch.testing.assert_close(head.generate(intent, noise=noise), bf16)
+
+
+@pytest.mark.skipif(not small_rows.available(), reason=f"native kernels {small_rows.status()}")
+@pytest.mark.parametrize("batch", [1, 4])
+def test_few_rows_run_the_native_blocks_and_equal_the_eager_sampler(batch: int, monkeypatch) -> None:
+    """Up to ``small_rows.MAX_ROWS`` rows (batch x 8 tokens) every encoder block is one native call; the
+    trajectories equal the eager sampler's, and the oneDNN path's, within the fast path's tolerance."""
+    head = _randomised(SplineDiTHead(CONTEXT_DIM, HORIZON, **TINY))
+    intent, noise = _intent(batch=batch), _noise(batch=batch)
+    calls = []
+    fused = small_rows.encoder_block
+    monkeypatch.setattr(small_rows, "encoder_block", lambda *a: calls.append(a[0].shape) or fused(*a))
+    fast = head.generate(intent, noise=noise)
+    assert calls == [(batch * 8, TINY["hidden_dim"])] * (TINY["depth"] * head.steps)
+    eager = head.generate_eager(intent, noise=noise)
+    assert eager.abs().max() > 0.5
+    torch.testing.assert_close(fast, eager, atol=FAST_ATOL, rtol=0)
+    calls.clear()
+    with small_rows.disabled():
+        torch.testing.assert_close(head.generate(intent, noise=noise), fast, atol=FAST_ATOL, rtol=0)
+    assert not calls
 
 
 def test_caches_follow_weight_updates(tiny_batch) -> None:

@@ -10,7 +10,6 @@ its weights faster than the memory system copies, nor multiply faster than the G
 
 from __future__ import annotations
 
-import functools
 from collections import Counter
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
@@ -21,23 +20,13 @@ import torch.nn.functional as F
 from torch.utils._python_dispatch import TorchDispatchMode
 
 from dynfly.bench.timing import measure
+from dynfly.native import small_rows
+from dynfly.native.build import cpu_flags
 
 aten = torch.ops.aten
 
 
 # ------------------------------------------------------------------------------------------------- CPU facts
-@functools.lru_cache(maxsize=1)
-def cpu_flags() -> frozenset[str]:
-    """The CPU feature flags of ``/proc/cpuinfo`` (empty where the file does not exist)."""
-    path = Path("/proc/cpuinfo")
-    if not path.exists():
-        return frozenset()
-    for line in path.read_text().splitlines():
-        if line.startswith(("flags", "Features")):
-            return frozenset(line.split(":", 1)[1].split())
-    return frozenset()
-
-
 def cpu_bf16_native() -> bool:
     """True where the CPU multiplies bf16 natively (x86 ``avx512_bf16`` / ``amx_bf16``, Arm ``bf16``)."""
     return bool(cpu_flags() & {"avx512_bf16", "amx_bf16", "bf16"})
@@ -187,10 +176,11 @@ _ONEDNN_UNARY = tuple(op.default for op in _ONEDNN_LINEAR_OPS)
 
 def record_gemms(fn: Callable[[], object], params: Iterable[torch.Tensor] = ()) -> list[Gemm]:
     """Every matrix product ``fn()`` executes, in order; operands whose storage is one of ``params`` count as
-    weights (their bytes are streamed once per product)."""
+    weights (their bytes are streamed once per product). The fused native blocks are opaque to a dispatch mode, so
+    ``fn`` runs with them off (:func:`dynfly.native.small_rows.disabled`): the same products, as ATen ops."""
     ptrs = {p.untyped_storage().data_ptr() for p in params}
     recorder = _GemmRecorder(ptrs)
-    with torch.no_grad(), recorder:
+    with torch.no_grad(), small_rows.disabled(), recorder:
         fn()
     return recorder.gemms
 

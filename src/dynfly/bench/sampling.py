@@ -18,6 +18,7 @@ from dynfly.bench.floors import copy_bandwidth, cpu_bf16_native, gemm_floor, rec
 from dynfly.bench.report import Row, latency_row, skipped, speedup_row
 from dynfly.bench.settings import BenchSettings
 from dynfly.bench.timing import measure, measure_interleaved
+from dynfly.native import small_rows
 from dynfly.types import Intent
 
 SECTION = "1 sampling"
@@ -110,6 +111,8 @@ def cpu_rows(head, s: BenchSettings, dtype: str) -> list[Row]:
                 details={**floor_info, "steps": s.sampler_steps, "best_ms": t1.best * 1e3},
             )
         )
+        if dtype == "float32":
+            rows.append(native_block_row(head, s))
         big = s.large_batch
         tb = measure(_generate_fn(head, s, big), repeats=max(2, s.repeats // 2), warmup=s.warmup)
         (_, big_info), gemm = _floor(head, s, big, dtype)
@@ -127,6 +130,23 @@ def cpu_rows(head, s: BenchSettings, dtype: str) -> list[Row]:
         )
     head.inference_dtype = "float32"
     return rows
+
+
+def native_block_row(head, s: BenchSettings) -> Row:
+    """Batch-1 fp32 latency with the fused native encoder blocks against the same sampler on oneDNN's packed
+    products (``small_rows.disabled()``), interleaved; skipped where the native kernels are not available."""
+    name = "batch-1 latency fp32 native blocks"
+    if not small_rows.available():
+        return skipped(SECTION, name, "ms", f"native kernels {small_rows.status()}")
+    fn = _generate_fn(head, s, 1)
+
+    def onednn() -> None:
+        with small_rows.disabled():
+            fn()
+
+    native, packed = measure_interleaved([fn, onednn], repeats=s.repeats, warmup=s.warmup + 1)
+    details = {"native_best_ms": native.best * 1e3, "onednn_best_ms": packed.best * 1e3}
+    return latency_row(SECTION, name, native.seconds, "oneDNN blocks", packed.seconds, None, details=details)
 
 
 def compile_rows(head, s: BenchSettings, dtypes: list[str]) -> list[Row]:

@@ -8,6 +8,8 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
+from dynfly.native import small_rows
+
 
 def mlp(in_dim: int, hidden_dim: int, out_dim: int, layers: int = 2, dropout: float = 0.0) -> nn.Sequential:
     """``layers`` hidden ``Linear -> GELU (-> Dropout)`` blocks of width ``hidden_dim``, then ``Linear -> out_dim``."""
@@ -154,7 +156,9 @@ class PreNormEncoderBlock(nn.Module):
 
     Rows ``[B * N, d]`` keep every linear layer one GEMM over the whole batch. In eval mode, after
     :meth:`pack`, the CPU path runs the linear layers on pre-packed oneDNN weights with GELU and the residual adds
-    fused in. State dicts of ``nn.TransformerEncoderLayer`` (``self_attn.in_proj_weight``, ``linear1`` ...) load.
+    fused in, and at a few float32 rows on one thread the whole block as one native call
+    (:mod:`dynfly.native.small_rows`, where it compiled). State dicts of ``nn.TransformerEncoderLayer``
+    (``self_attn.in_proj_weight``, ``linear1`` ...) load.
     """
 
     def __init__(
@@ -176,17 +180,28 @@ class PreNormEncoderBlock(nn.Module):
         nn.init.zeros_(self.qkv.bias)
         nn.init.zeros_(self.proj.bias)
         self._packed: dict[str, PackedLinear] | None = None
+        self._native: small_rows.EncoderBlockWeights | None = None
 
     def pack(self, rows_hint: int) -> None:
-        """Snapshot the linear layers as :class:`PackedLinear` (CPU, inference only; see the class docstring)."""
+        """Snapshot the linear layers as :class:`PackedLinear` (CPU, inference only; see the class docstring); the
+        native block's weights are snapshot on its first use."""
         self._packed = {
             name: PackedLinear(getattr(self, name), rows_hint) for name in ("qkv", "proj", "fc1", "fc2")
         }
+        self._native = None
+
+    def _native_weights(self) -> small_rows.EncoderBlockWeights:
+        if self._native is None:
+            layers = (self.norm1, self.qkv, self.proj, self.norm2, self.fc1, self.fc2)
+            self._native = small_rows.EncoderBlockWeights.pack(*layers, heads=self.heads)
+        return self._native
 
     def forward(self, x: Tensor, tokens: int) -> Tensor:
         """Rows ``x`` ``[B * N, d]`` (``N = tokens`` per sample, sample-major) -> ``[B * N, d]``."""
         rows, dim = x.shape
         packed = None if self.training else self._packed
+        if packed and small_rows.use_for(x):
+            return small_rows.encoder_block(x, tokens, self._native_weights())
         qkv = packed["qkv"](self.norm1(x)) if packed else self.qkv(self.norm1(x))
         q, k, v = qkv.view(rows // tokens, tokens, 3, self.heads, dim // self.heads).permute(2, 0, 3, 1, 4)
         p_attn = self.dropout if self.training else 0.0
@@ -205,10 +220,10 @@ class PreNormEncoderBlock(nn.Module):
         super()._load_from_state_dict(state_dict, prefix, *args, **kwargs)
 
     def _apply(self, fn, recurse: bool = True) -> nn.Module:
-        self._packed = None  # a snapshot of the old device / dtype
+        self._packed = self._native = None  # snapshots of the old device / dtype
         return super()._apply(fn, recurse)
 
     def __getstate__(self) -> dict:
         state = self.__dict__.copy()
-        state["_packed"] = None
+        state["_packed"] = state["_native"] = None
         return state

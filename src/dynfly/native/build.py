@@ -1,0 +1,98 @@
+"""Compile a native kernel's C source on first use and load it with ``ctypes``.
+
+The shared library is built once per (source, flags, compiler) into the cache directory (``$DYNFLY_CACHE_DIR``,
+else ``$XDG_CACHE_HOME/dynfly``, else ``~/.cache/dynfly``), written under a temporary name and renamed into place,
+so concurrent processes never load a half-written file. Where the CPU lacks the instruction sets a source needs,
+no C compiler is found (``$CC``, else ``cc``), compiling fails, or ``DYNFLY_NATIVE=0``, :func:`load` returns
+``None`` with the reason in :func:`unavailable_reason` and callers keep PyTorch's kernels.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import functools
+import hashlib
+import logging
+import os
+import shutil
+import subprocess
+import tempfile
+from importlib import resources
+from pathlib import Path
+
+log = logging.getLogger(__name__)
+
+#: seconds a compile may take before it counts as failed
+COMPILE_TIMEOUT_S = 120
+_reasons: dict[str, str] = {}
+
+
+@functools.lru_cache(maxsize=1)
+def cpu_flags() -> frozenset[str]:
+    """The CPU feature flags of ``/proc/cpuinfo`` (empty where the file does not exist)."""
+    path = Path("/proc/cpuinfo")
+    if not path.exists():
+        return frozenset()
+    for line in path.read_text().splitlines():
+        if line.startswith(("flags", "Features")):
+            return frozenset(line.split(":", 1)[1].split())
+    return frozenset()
+
+
+def cache_dir() -> Path:
+    """Where compiled libraries are kept."""
+    if os.environ.get("DYNFLY_CACHE_DIR"):
+        return Path(os.environ["DYNFLY_CACHE_DIR"])
+    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
+    return Path(base) / "dynfly"
+
+
+def unavailable_reason(source: str) -> str | None:
+    """Why :func:`load` returned ``None`` for ``source`` (``None`` if it loaded or was not asked for)."""
+    return _reasons.get(source)
+
+
+@functools.cache
+def load(source: str, cpu_needs: tuple[str, ...], flags: tuple[str, ...]) -> ctypes.CDLL | None:
+    """The library built from ``dynfly/native/<source>`` with ``cc -O3 -shared -fPIC <flags>``, or ``None`` (see the
+    module docstring). ``cpu_needs``: ``/proc/cpuinfo`` flags the CPU must have."""
+    if os.environ.get("DYNFLY_NATIVE", "1") == "0":
+        return _unavailable(source, "disabled by DYNFLY_NATIVE=0")
+    missing = [flag for flag in cpu_needs if flag not in cpu_flags()]
+    if missing:
+        return _unavailable(source, f"the CPU lacks {', '.join(missing)}")
+    compiler = shutil.which(os.environ.get("CC", "cc"))
+    if compiler is None:
+        return _unavailable(source, f"no C compiler ({os.environ.get('CC', 'cc')!r} not on PATH)")
+    code = resources.files("dynfly.native").joinpath(source).read_bytes()
+    command = [compiler, "-O3", "-shared", "-fPIC", *flags]
+    key = hashlib.sha256(code + "\0".join(command).encode()).hexdigest()[:16]
+    target = cache_dir() / f"{Path(source).stem}-{key}.so"
+    if not target.exists():
+        try:
+            _compile(code, command, target)
+        except (OSError, subprocess.SubprocessError) as err:
+            return _unavailable(source, f"compiling {source} failed: {err}")
+    try:
+        return ctypes.CDLL(str(target))
+    except OSError as err:
+        return _unavailable(source, f"loading {target} failed: {err}")
+
+
+def _compile(code: bytes, command: list[str], target: Path) -> None:
+    target.parent.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(dir=target.parent) as scratch:
+        src, out = Path(scratch) / "kernel.c", Path(scratch) / target.name
+        src.write_bytes(code)
+        done = subprocess.run(
+            [*command, str(src), "-o", str(out)], capture_output=True, text=True, timeout=COMPILE_TIMEOUT_S
+        )
+        if done.returncode != 0:
+            raise subprocess.SubprocessError(f"{' '.join(command)}: {done.stderr.strip()[-2000:]}")
+        os.replace(out, target)
+
+
+def _unavailable(source: str, reason: str) -> None:
+    _reasons[source] = reason
+    log.info("native %s not used: %s", source, reason)
+    return None

@@ -1,0 +1,263 @@
+/* Transformer inference at a few rows, float32, AVX-512: the Spline-DiT's pre-norm encoder block, fused.
+ *
+ * The batch-1 sampler runs 8 control-point tokens through every block, 10 times per trajectory. At so few rows
+ * the linear layers are bound by streaming their weights, and the small operations between them (layer norms,
+ * 8 x 8 attention, GELU) by per-call overhead rather than arithmetic. One call here runs a whole block:
+ *
+ *     h = LN1(x);  x = x + Proj(Attn(QKV(h)));  h = LN2(x);  x = x + FC2(GELU(FC1(h)))
+ *
+ * Linear layers read their weights once, front to back, from column panels ``[ceil(N / 32)][K][32]`` (the last
+ * one zero-padded), with software prefetch ahead of the loads; each panel is multiplied into 8 rows at a time
+ * held in 16 zmm accumulators. The layer norms' affine parameters are folded into the following layer's weights
+ * by the caller, so the norms here only centre and scale. GELU is the erf form, with erf by Abramowitz & Stegun
+ * 7.1.26 (absolute error < 1.5e-7, the approximation PyTorch's vectorised CPU erf uses).
+ * Needs AVX-512F; the Python loader (small_rows.py) compiles this file only where the CPU has it.
+ */
+#include <immintrin.h>
+#include <math.h>
+#include <omp.h>
+#include <stdint.h>
+#include <stdlib.h>
+
+#define PANEL 32
+#define ROWS 8
+/* software prefetch distances: into L2 far ahead, into L1 a kilobyte ahead */
+#define PREFETCH_L2_BYTES 8192
+#define PREFETCH_L1_BYTES 1024
+
+/* the 128 bytes (two cache lines) the next iterations read from `at` onwards (a macro: GCC 12 drops the
+ * prefetches of an inline helper) */
+#define PREFETCH_128(at)                                                 \
+    do {                                                                 \
+        const char *p_ = (const char *)(at);                             \
+        _mm_prefetch(p_ + PREFETCH_L2_BYTES, _MM_HINT_T1);               \
+        _mm_prefetch(p_ + PREFETCH_L2_BYTES + 64, _MM_HINT_T1);          \
+        _mm_prefetch(p_ + PREFETCH_L1_BYTES, _MM_HINT_T0);               \
+        _mm_prefetch(p_ + PREFETCH_L1_BYTES + 64, _MM_HINT_T0);          \
+    } while (0)
+
+/* One linear layer as column panels: w [ceil(out / 32)][in][32], b [ceil(out / 32) * 32]. */
+typedef struct {
+    const float *w, *b;
+    int in, out;
+} dynfly_panels;
+
+/* A pre-norm encoder block; qkv and fc1 carry the folded LN1 / LN2 affine parameters. */
+typedef struct {
+    dynfly_panels qkv, proj, fc1, fc2;
+    int dim, heads;
+    float eps1, eps2;
+} dynfly_block;
+
+enum epilogue { PLAIN = 0, GELU = 1, RESIDUAL = 2 };
+
+/* ---------------------------------------------------------------------------------------------- vector math */
+static inline __mmask16 first(int n) { return n >= 16 ? (__mmask16)0xFFFF : (__mmask16)((1u << n) - 1); }
+
+/* e^x, |relative error| < 2e-7 on [-87, 88]: 2^n 2^f with f in [-1/2, 1/2], 2^f by its degree-6 Taylor series */
+static inline __m512 exp16(__m512 x) {
+    x = _mm512_min_ps(_mm512_max_ps(x, _mm512_set1_ps(-87.0f)), _mm512_set1_ps(88.0f));
+    const __m512 y = _mm512_mul_ps(x, _mm512_set1_ps(1.44269504088896341f));
+    const __m512 n = _mm512_roundscale_ps(y, _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC);
+    const __m512 f = _mm512_mul_ps(_mm512_sub_ps(y, n), _mm512_set1_ps(0.69314718055994531f));
+    __m512 p = _mm512_set1_ps(1.0f / 720);
+    p = _mm512_fmadd_ps(p, f, _mm512_set1_ps(1.0f / 120));
+    p = _mm512_fmadd_ps(p, f, _mm512_set1_ps(1.0f / 24));
+    p = _mm512_fmadd_ps(p, f, _mm512_set1_ps(1.0f / 6));
+    p = _mm512_fmadd_ps(p, f, _mm512_set1_ps(0.5f));
+    p = _mm512_fmadd_ps(p, f, _mm512_set1_ps(1.0f));
+    p = _mm512_fmadd_ps(p, f, _mm512_set1_ps(1.0f));
+    return _mm512_scalef_ps(p, n);
+}
+
+/* 0.5 v (1 + erf(v / sqrt 2)) */
+static inline __m512 gelu16(__m512 v) {
+    const __m512 x = _mm512_mul_ps(v, _mm512_set1_ps(0.70710678118654752f));
+    const __m512 ax = _mm512_abs_ps(x);
+    const __m512 t = _mm512_div_ps(_mm512_set1_ps(1.0f), _mm512_fmadd_ps(ax, _mm512_set1_ps(0.3275911f),
+                                                                           _mm512_set1_ps(1.0f)));
+    __m512 p = _mm512_set1_ps(1.061405429f);
+    p = _mm512_fmadd_ps(p, t, _mm512_set1_ps(-1.453152027f));
+    p = _mm512_fmadd_ps(p, t, _mm512_set1_ps(1.421413741f));
+    p = _mm512_fmadd_ps(p, t, _mm512_set1_ps(-0.284496736f));
+    p = _mm512_fmadd_ps(p, t, _mm512_set1_ps(0.254829592f));
+    p = _mm512_mul_ps(p, t);
+    const __m512 e = exp16(_mm512_mul_ps(_mm512_sub_ps(_mm512_setzero_ps(), ax), ax));
+    __m512 erf_abs = _mm512_fnmadd_ps(p, e, _mm512_set1_ps(1.0f));
+    const __mmask16 negative = _mm512_cmp_ps_mask(x, _mm512_setzero_ps(), _CMP_LT_OQ);
+    const __m512 erf = _mm512_mask_sub_ps(erf_abs, negative, _mm512_setzero_ps(), erf_abs);
+    return _mm512_mul_ps(_mm512_mul_ps(_mm512_set1_ps(0.5f), v), _mm512_add_ps(_mm512_set1_ps(1.0f), erf));
+}
+
+static inline float dot(const float *a, const float *b, int n) {
+    __m512 acc = _mm512_setzero_ps();
+    for (int i = 0; i < n; i += 16) {
+        const __mmask16 m = first(n - i);
+        acc = _mm512_fmadd_ps(_mm512_maskz_loadu_ps(m, a + i), _mm512_maskz_loadu_ps(m, b + i), acc);
+    }
+    return _mm512_reduce_add_ps(acc);
+}
+
+/* ------------------------------------------------------------------------------------------------- linear */
+/* One panel (32 columns, `cols` of them real) times `m` <= 8 rows of x [.., K]; y, res [.., N]. Always inlined
+ * with a literal `m`, so the accumulators stay in registers. */
+static inline __attribute__((always_inline)) void panel_rows(
+    const float *x, int K, const int m, const float *w, const float *b, const float *res, float *y, int N,
+    int cols, enum epilogue epi) {
+    __m512 lo[ROWS], hi[ROWS];
+    const __m512 b0 = _mm512_loadu_ps(b), b1 = _mm512_loadu_ps(b + 16);
+    for (int i = 0; i < m; i++) { lo[i] = b0; hi[i] = b1; }
+    for (int k = 0; k < K; k++) {
+        const float *wk = w + (int64_t)PANEL * k;
+        PREFETCH_128(wk);
+        const __m512 w0 = _mm512_loadu_ps(wk), w1 = _mm512_loadu_ps(wk + 16);
+        for (int i = 0; i < m; i++) {
+            const __m512 xv = _mm512_set1_ps(x[(int64_t)i * K + k]);
+            lo[i] = _mm512_fmadd_ps(xv, w0, lo[i]);
+            hi[i] = _mm512_fmadd_ps(xv, w1, hi[i]);
+        }
+    }
+    const __mmask16 m0 = first(cols), m1 = cols > 16 ? first(cols - 16) : 0;
+    for (int i = 0; i < m; i++) {
+        if (epi == GELU) {
+            lo[i] = gelu16(lo[i]);
+            hi[i] = gelu16(hi[i]);
+        } else if (epi == RESIDUAL) {
+            lo[i] = _mm512_add_ps(lo[i], _mm512_maskz_loadu_ps(m0, res + (int64_t)i * N));
+            hi[i] = _mm512_add_ps(hi[i], _mm512_maskz_loadu_ps(m1, res + (int64_t)i * N + 16));
+        }
+        _mm512_mask_storeu_ps(y + (int64_t)i * N, m0, lo[i]);
+        _mm512_mask_storeu_ps(y + (int64_t)i * N + 16, m1, hi[i]);
+    }
+}
+
+/* Panels [first_panel, end_panel) of y [M, N] = epilogue(x [M, K] W^T + b); with RESIDUAL, y = res + x W^T + b
+ * (res may be y itself). */
+static void linear_panels(const dynfly_panels *layer, const float *x, const float *res, float *y, int M,
+                          enum epilogue epi, int first_panel, int end_panel) {
+    const int K = layer->in, N = layer->out;
+    for (int p = first_panel; p < end_panel; p++) {
+        const int cols = N - p * PANEL < PANEL ? N - p * PANEL : PANEL;
+        const int64_t col = (int64_t)p * PANEL;
+        const float *w = layer->w + col * K, *b = layer->b + col;
+        for (int r = 0; r < M; r += ROWS) {
+            const float *xr = x + (int64_t)r * K, *rr = res ? res + (int64_t)r * N + col : 0;
+            float *yr = y + (int64_t)r * N + col;
+            switch (M - r < ROWS ? M - r : ROWS) {
+#define ROWS_CASE(m) case m: panel_rows(xr, K, m, w, b, rr, yr, N, cols, epi); break;
+                ROWS_CASE(8) ROWS_CASE(7) ROWS_CASE(6) ROWS_CASE(5) ROWS_CASE(4) ROWS_CASE(3) ROWS_CASE(2)
+                ROWS_CASE(1)
+#undef ROWS_CASE
+            }
+        }
+    }
+}
+
+/* ------------------------------------------------------------------------------------------------ threads */
+/* y = epilogue(x W^T + b) with the panels split over `threads` OpenMP threads. The library is linked against
+ * libgomp.so.1, the soname of the runtime PyTorch loads first, so these are torch's own intra-op threads: they
+ * neither compete with torch's spinning workers nor behave differently from torch's kernels after a fork. */
+static void linear(const dynfly_panels *layer, const float *x, const float *res, float *y, int M, enum epilogue epi,
+                   int threads) {
+    const int panels = (layer->out + PANEL - 1) / PANEL;
+    const int parts = threads < panels ? threads : panels;
+    if (parts <= 1) {
+        linear_panels(layer, x, res, y, M, epi, 0, panels);
+        return;
+    }
+#pragma omp parallel num_threads(parts)
+    {
+        const int part = omp_get_thread_num(), count = omp_get_num_threads();
+        linear_panels(layer, x, res, y, M, epi, (int)((int64_t)panels * part / count),
+                      (int)((int64_t)panels * (part + 1) / count));
+    }
+}
+
+/* ------------------------------------------------------------------------------------- norm and attention */
+/* out [M, d] = (x - mean) / sqrt(var + eps) per row (biased variance, two passes as torch's layer_norm) */
+static void normalise_rows(const float *x, float *out, int M, int d, float eps) {
+    for (int r = 0; r < M; r++) {
+        const float *xr = x + (int64_t)r * d;
+        float *o = out + (int64_t)r * d;
+        __m512 sum = _mm512_setzero_ps();
+        for (int i = 0; i < d; i += 16) sum = _mm512_add_ps(sum, _mm512_maskz_loadu_ps(first(d - i), xr + i));
+        const __m512 mean = _mm512_set1_ps(_mm512_reduce_add_ps(sum) / d);
+        __m512 sq = _mm512_setzero_ps();
+        for (int i = 0; i < d; i += 16) {
+            const __mmask16 m = first(d - i);
+            const __m512 c = _mm512_maskz_sub_ps(m, _mm512_maskz_loadu_ps(m, xr + i), mean);
+            sq = _mm512_fmadd_ps(c, c, sq);
+        }
+        const __m512 scale = _mm512_set1_ps(1.0f / sqrtf(_mm512_reduce_add_ps(sq) / d + eps));
+        for (int i = 0; i < d; i += 16) {
+            const __mmask16 m = first(d - i);
+            _mm512_mask_storeu_ps(o + i, m, _mm512_mul_ps(_mm512_sub_ps(_mm512_maskz_loadu_ps(m, xr + i), mean),
+                                                          scale));
+        }
+    }
+}
+
+/* Softmax attention of each sample's `tokens` rows over themselves, per head. qkv [M, 3 d] (q | k | v, heads
+ * side by side in each), out [M, d]; `scores` has room for `tokens` floats (rounded up to 16). */
+static void attention(const float *qkv, float *out, int M, int tokens, int d, int heads, float *scores) {
+    const int dh = d / heads;
+    const float scale = 1.0f / sqrtf((float)dh);
+    for (int s = 0; s < M / tokens; s++) {
+        const float *base = qkv + (int64_t)s * tokens * 3 * d;
+        for (int h = 0; h < heads; h++) {
+            for (int i = 0; i < tokens; i++) {
+                const float *q = base + (int64_t)i * 3 * d + h * dh;
+                float top = -INFINITY;
+                for (int j = 0; j < tokens; j++) {
+                    scores[j] = dot(q, base + (int64_t)j * 3 * d + d + h * dh, dh) * scale;
+                    top = scores[j] > top ? scores[j] : top;
+                }
+                float total = 0.0f;
+                for (int j = 0; j < tokens; j += 16) {
+                    const __mmask16 m = first(tokens - j);
+                    const __m512 e = exp16(_mm512_sub_ps(_mm512_maskz_loadu_ps(m, scores + j), _mm512_set1_ps(top)));
+                    _mm512_mask_storeu_ps(scores + j, m, e);
+                    total += _mm512_mask_reduce_add_ps(m, e);
+                }
+                float *o = out + ((int64_t)s * tokens + i) * d + h * dh;
+                for (int c = 0; c < dh; c += 16) {
+                    const __mmask16 m = first(dh - c);
+                    __m512 acc = _mm512_setzero_ps();
+                    for (int j = 0; j < tokens; j++)
+                        acc = _mm512_fmadd_ps(_mm512_set1_ps(scores[j]),
+                                              _mm512_maskz_loadu_ps(m, base + (int64_t)j * 3 * d + 2 * d + h * dh + c),
+                                              acc);
+                    _mm512_mask_storeu_ps(o + c, m, _mm512_mul_ps(acc, _mm512_set1_ps(1.0f / total)));
+                }
+            }
+        }
+    }
+}
+
+/* ---------------------------------------------------------------------------------------------- exported */
+/* y [M, N] = x [M, K] W^T + b, then + res [M, N] where res is not NULL, else GELU where `gelu` is set; the
+ * products on `threads` threads */
+void dynfly_linear_f32(const dynfly_panels *layer, const float *x, const float *res, float *y, int M, int gelu,
+                       int threads) {
+    linear(layer, x, res, y, M, res ? RESIDUAL : gelu ? GELU : PLAIN, threads);
+}
+
+/* out [M, d] = the block applied to rows x [M, d] (`tokens` rows per sample, sample-major), its products on
+ * `threads` threads. Returns 0, or -1 where scratch memory could not be allocated (out untouched). */
+int dynfly_encoder_block_f32(const dynfly_block *blk, const float *x, float *out, int M, int tokens, int threads) {
+    const int d = blk->dim, hidden = blk->fc1.out;
+    const int64_t score_room = ((tokens + 15) / 16) * 16;
+    float *scratch = malloc(sizeof(float) * ((int64_t)M * (5 * d + hidden) + score_room));
+    if (!scratch) return -1;
+    float *h = scratch, *qkv = h + (int64_t)M * d, *a = qkv + (int64_t)M * 3 * d, *f = a + (int64_t)M * d;
+    float *scores = f + (int64_t)M * hidden;
+    normalise_rows(x, h, M, d, blk->eps1);
+    linear(&blk->qkv, h, 0, qkv, M, PLAIN, threads);
+    attention(qkv, a, M, tokens, d, blk->heads, scores);
+    linear(&blk->proj, a, x, out, M, RESIDUAL, threads);
+    normalise_rows(out, h, M, d, blk->eps2);
+    linear(&blk->fc1, h, 0, f, M, GELU, threads);
+    linear(&blk->fc2, f, out, out, M, RESIDUAL, threads);
+    free(scratch);
+    return 0;
+}

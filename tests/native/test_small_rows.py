@@ -1,0 +1,138 @@
+"""The fused small-row encoder block and its linear layers against PyTorch and float64 references."""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+
+import pytest
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from dynfly.heads.layers import PreNormEncoderBlock
+from dynfly.native import small_rows
+
+needs_native = pytest.mark.skipif(not small_rows.available(), reason=f"native kernels {small_rows.status()}")
+pytestmark = needs_native
+
+
+def _randomised_block(dim: int, heads: int, seed: int = 0) -> PreNormEncoderBlock:
+    """Non-trivial norms and biases, so that folding the layer-norm affine into the products is exercised."""
+    torch.manual_seed(seed)
+    block = PreNormEncoderBlock(dim, heads)
+    with torch.no_grad():
+        for norm in (block.norm1, block.norm2):
+            norm.weight.normal_(1.0, 0.3)
+            norm.bias.normal_(0.0, 0.3)
+        for layer in (block.qkv, block.proj, block.fc1, block.fc2):
+            layer.bias.normal_(0.0, 0.1)
+    return block.eval()
+
+
+def _weights(block: PreNormEncoderBlock) -> small_rows.EncoderBlockWeights:
+    layers = (block.norm1, block.qkv, block.proj, block.norm2, block.fc1, block.fc2)
+    return small_rows.EncoderBlockWeights.pack(*layers, heads=block.heads)
+
+
+@pytest.mark.parametrize(
+    ("rows", "k", "n"),
+    [(8, 512, 1536), (3, 37, 50), (13, 7, 33), (1, 96, 3), (32, 64, 64)],
+    ids=["paper-qkv", "tail-panel-odd-k", "row-tail", "one-row", "full-blocks"],
+)
+def test_linear_matches_a_float64_product(rows: int, k: int, n: int) -> None:
+    torch.manual_seed(0)
+    layer = nn.Linear(k, n)
+    x, residual = torch.randn(rows, k), torch.randn(rows, n)
+    weight = small_rows.PanelWeight.pack(layer)
+    assert weight.panels.shape == (-(-n // 32), k, 32)
+    ref = (x.double() @ layer.weight.double().T + layer.bias.double()).float()
+    tol = {"atol": 2e-6 * k**0.5, "rtol": 1e-6}
+    torch.testing.assert_close(small_rows.linear(x, weight), ref, **tol)
+    torch.testing.assert_close(small_rows.linear(x, weight, residual), ref + residual, **tol)
+
+
+def test_gelu_epilogue_is_the_erf_gelu_over_a_wide_range() -> None:
+    """An identity layer exposes the epilogue: values from -12 to 12 (exp underflow and the erf tails included)."""
+    n = 64
+    layer = nn.Linear(n, n)
+    with torch.no_grad():
+        layer.weight.copy_(torch.eye(n))
+        layer.bias.zero_()
+    x = torch.linspace(-12.0, 12.0, 40 * n).view(40, n)
+    got = small_rows.linear(x, small_rows.PanelWeight.pack(layer), gelu=True)
+    torch.testing.assert_close(got, F.gelu(x.double()).float(), atol=3e-7, rtol=1e-6)
+
+
+@pytest.mark.parametrize(
+    ("dim", "heads", "tokens", "batch"),
+    [(512, 8, 8, 1), (48, 4, 5, 3), (40, 2, 17, 1), (96, 3, 7, 2)],
+    ids=["paper-size", "head-dim-12", "17-tokens", "head-dim-32"],
+)
+def test_encoder_block_equals_the_pytorch_block(dim: int, heads: int, tokens: int, batch: int) -> None:
+    block = _randomised_block(dim, heads)
+    x = torch.randn(batch * tokens, dim)
+    with torch.no_grad():
+        expected = block(x, tokens)
+        reference = block.double()(x.double(), tokens).float()
+    got = small_rows.encoder_block(x, tokens, _weights(block.float()))
+    assert expected.abs().max() > 1.0
+    torch.testing.assert_close(got, expected, atol=2e-5, rtol=1e-5)
+    torch.testing.assert_close(got, reference, atol=2e-5, rtol=1e-5)
+
+
+def test_results_do_not_depend_on_the_thread_count() -> None:
+    """Threads split a product's column panels; each output is the same arithmetic, so results are identical."""
+    block = _randomised_block(128, 4)
+    weights, x = _weights(block), torch.randn(16, 128)
+    threads = torch.get_num_threads()
+    try:
+        outs = []
+        for count in (1, 2, 3):
+            torch.set_num_threads(count)
+            outs.append(small_rows.encoder_block(x, 8, weights))
+    finally:
+        torch.set_num_threads(threads)
+    assert torch.equal(outs[0], outs[1]) and torch.equal(outs[0], outs[2])
+
+
+def _child_runs_the_block(weights, x, expected) -> None:
+    torch.set_num_threads(1)  # as DataLoader workers do; OpenMP teams of the parent do not exist in a child
+    os._exit(0 if torch.equal(small_rows.encoder_block(x, 8, weights), expected) else 3)
+
+
+@pytest.mark.skipif(not hasattr(os, "fork"), reason="needs fork")
+def test_a_forked_one_thread_child_runs_the_block_after_the_parent_used_threads() -> None:
+    block = _randomised_block(64, 4)
+    weights, x = _weights(block), torch.randn(16, 64)
+    threads = torch.get_num_threads()
+    torch.set_num_threads(2)
+    try:
+        expected = small_rows.encoder_block(x, 8, weights)
+    finally:
+        torch.set_num_threads(threads)
+    child = multiprocessing.get_context("fork").Process(
+        target=_child_runs_the_block, args=(weights, x, expected)
+    )
+    child.start()
+    child.join(60)
+    if child.exitcode is None:
+        child.kill()
+    assert child.exitcode == 0
+
+
+def test_bad_inputs_name_the_shapes() -> None:
+    weights = _weights(_randomised_block(32, 4))
+    with pytest.raises(ValueError, match="not whole samples of 8 tokens"):
+        small_rows.encoder_block(torch.randn(12, 32), 8, weights)
+    with pytest.raises(ValueError, match=r"rows \[R, 32\], got \(8, 16\)"):
+        small_rows.encoder_block(torch.randn(8, 16), 8, weights)
+    with pytest.raises(ValueError, match=r"torch\.float64"):
+        small_rows.encoder_block(torch.randn(8, 32, dtype=torch.float64), 8, weights)
+    with pytest.raises(ValueError, match="qkv"):
+        block = _randomised_block(32, 4)
+        small_rows.EncoderBlockWeights.pack(
+            block.norm1, block.fc1, block.proj, block.norm2, block.fc1, block.fc2, 4
+        )
+    with pytest.raises(ValueError, match="residual or GELU"):
+        small_rows.linear(torch.randn(2, 32), weights.proj, torch.randn(2, 32), gelu=True)
