@@ -105,6 +105,21 @@ def test_bf16_inference_is_close_to_fp32(conditioning: str) -> None:
         torch.testing.assert_close(head.generate(intent, noise=noise), bf16)
 
 
+@pytest.mark.skipif(not small_rows.bf16_available(), reason=f"native bf16 kernels: {small_rows.status()}")
+def test_bf16_few_rows_run_the_native_amx_blocks_and_stay_close_to_fp32(monkeypatch) -> None:
+    head = _randomised(SplineDiTHead(CONTEXT_DIM, HORIZON, **TINY))
+    intent, noise = _intent(batch=2), _noise(batch=2)
+    fp32 = head.generate_eager(intent, noise=noise)
+    head.inference_dtype = "bfloat16"
+    calls = []
+    fused = small_rows.encoder_block
+    monkeypatch.setattr(small_rows, "encoder_block", lambda *a: calls.append(a[0].dtype) or fused(*a))
+    bf16 = head.generate(intent, noise=noise)
+    assert calls == [torch.bfloat16] * (TINY["depth"] * head.steps)
+    scale = fp32.abs().max().item()
+    assert 0 < (bf16 - fp32).abs().max().item() < BF16_RTOL * scale
+
+
 @pytest.mark.skipif(not small_rows.available(), reason=f"native kernels {small_rows.status()}")
 @pytest.mark.parametrize("batch", [1, 4])
 def test_few_rows_run_the_native_blocks_and_equal_the_eager_sampler(batch: int, monkeypatch) -> None:

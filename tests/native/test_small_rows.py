@@ -81,10 +81,46 @@ def test_encoder_block_equals_the_pytorch_block(dim: int, heads: int, tokens: in
     torch.testing.assert_close(got, reference, atol=2e-5, rtol=1e-5)
 
 
-def test_results_do_not_depend_on_the_thread_count() -> None:
+needs_amx = pytest.mark.skipif(not small_rows.bf16_available(), reason=f"native bf16: {small_rows.status()}")
+
+
+@needs_amx
+def test_bf16_weights_are_amx_tiles_of_the_rounded_weight() -> None:
+    """Unpacking the tiles ``[group, k block, pair, column, member]`` gives back ``W`` in bf16, zero-padded."""
+    layer = nn.Linear(45, 40).to(torch.bfloat16)  # 40 columns: two panels; 45 k values: two k blocks
+    packed = small_rows.PanelWeight.pack(layer)
+    assert packed.panels.shape == (4, 2, 16, 16, 2)
+    unpacked = packed.panels.permute(0, 3, 1, 2, 4).reshape(64, 64)
+    assert torch.equal(unpacked[:40, :45], layer.weight.detach())
+    assert not unpacked[40:].any() and not unpacked[:, 45:].any()
+    torch.testing.assert_close(packed.bias[:40], layer.bias.detach().float())
+
+
+@needs_amx
+@pytest.mark.parametrize(("dim", "heads", "tokens", "batch"), [(512, 8, 8, 1), (48, 4, 5, 3), (40, 2, 17, 2)])
+def test_bf16_block_is_at_least_as_close_to_float32_as_the_eager_bf16_block(
+    dim, heads, tokens, batch
+) -> None:
+    block = _randomised_block(dim, heads)
+    x = torch.randn(batch * tokens, dim)
+    with torch.no_grad():
+        fp32 = block(x, tokens)
+        block.to(torch.bfloat16)
+        eager = block(x.bfloat16(), tokens).float()
+    got = small_rows.encoder_block(x.bfloat16(), tokens, _weights(block))
+    assert got.dtype == torch.bfloat16
+    scale = fp32.abs().max()
+    native_error, eager_error = (got.float() - fp32).abs().max() / scale, (eager - fp32).abs().max() / scale
+    assert native_error < 1e-2 and native_error <= 1.1 * eager_error
+
+
+@pytest.mark.parametrize("dtype", [torch.float32, torch.bfloat16])
+def test_results_do_not_depend_on_the_thread_count(dtype: torch.dtype) -> None:
     """Threads split a product's column panels; each output is the same arithmetic, so results are identical."""
-    block = _randomised_block(128, 4)
-    weights, x = _weights(block), torch.randn(16, 128)
+    if dtype == torch.bfloat16 and not small_rows.bf16_available():
+        pytest.skip(f"native bf16: {small_rows.status()}")
+    block = _randomised_block(128, 4).to(dtype)
+    weights, x = _weights(block), torch.randn(16, 128).to(dtype)
     threads = torch.get_num_threads()
     try:
         outs = []

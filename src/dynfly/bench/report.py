@@ -166,10 +166,11 @@ class Report:
 
 
 def machine_meta(mode: str) -> dict[str, Any]:
-    """torch / CPU facts stored with every run (threads, CPU capability, bf16 support, CUDA device)."""
+    """torch / CPU facts stored with every run (threads, CPU capability, bf16 support, native kernels, CUDA)."""
     import torch
 
     from dynfly.bench.floors import cpu_bf16_native, cpu_model_name
+    from dynfly.native import small_rows
 
     meta: dict[str, Any] = {
         "mode": mode,
@@ -179,6 +180,7 @@ def machine_meta(mode: str) -> dict[str, Any]:
         "cpu": cpu_model_name(),
         "cpu_capability": torch.backends.cpu.get_cpu_capability(),
         "cpu_bf16_native": cpu_bf16_native(),
+        "native_kernels": small_rows.status(),
         "cuda": torch.cuda.get_device_name(0) if torch.cuda.is_available() else None,
     }
     return meta

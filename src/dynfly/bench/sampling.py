@@ -3,7 +3,8 @@
 CPU rows: batch-1 latency against ``max(weight bytes / copy bandwidth, GEMM time at the model's shapes)``
 (target ratio >= 0.67, i.e. within 1.5x of the floor) and large-batch throughput against the measured GEMM rate
 at the same shapes (target >= 0.7); fp32 always, bf16 where the CPU multiplies bf16 natively, torch.compile with
-``--compile``. CUDA rows (where a device is present): batch-1 latency with and without the CUDA graph and bf16
+``--compile``. At batch 1 the encoder blocks run as fused native calls (:mod:`dynfly.native.small_rows`) where the
+kernels are available; a row beside each dtype compares them with the same sampler on oneDNN's products. CUDA rows (where a device is present): batch-1 latency with and without the CUDA graph and bf16
 large-batch throughput, against the issue's absolute targets (3 ms, 50k trajectories/s).
 """
 
@@ -111,8 +112,7 @@ def cpu_rows(head, s: BenchSettings, dtype: str) -> list[Row]:
                 details={**floor_info, "steps": s.sampler_steps, "best_ms": t1.best * 1e3},
             )
         )
-        if dtype == "float32":
-            rows.append(native_block_row(head, s))
+        rows.append(native_block_row(head, s, dtype))
         big = s.large_batch
         tb = measure(_generate_fn(head, s, big), repeats=max(2, s.repeats // 2), warmup=s.warmup)
         (_, big_info), gemm = _floor(head, s, big, dtype)
@@ -132,11 +132,12 @@ def cpu_rows(head, s: BenchSettings, dtype: str) -> list[Row]:
     return rows
 
 
-def native_block_row(head, s: BenchSettings) -> Row:
-    """Batch-1 fp32 latency with the fused native encoder blocks against the same sampler on oneDNN's packed
-    products (``small_rows.disabled()``), interleaved; skipped where the native kernels are not available."""
-    name = "batch-1 latency fp32 native blocks"
-    if not small_rows.available():
+def native_block_row(head, s: BenchSettings, dtype: str) -> Row:
+    """Batch-1 latency with the fused native encoder blocks against the same sampler on oneDNN's packed products
+    (``small_rows.disabled()``), interleaved; skipped where the native kernels for ``dtype`` are not available."""
+    tag = DTYPE_TAGS[dtype]
+    name = f"batch-1 latency {tag} native blocks"
+    if not (small_rows.available() if dtype == "float32" else small_rows.bf16_available()):
         return skipped(SECTION, name, "ms", f"native kernels {small_rows.status()}")
     fn = _generate_fn(head, s, 1)
 

@@ -11,6 +11,7 @@
  * held in 16 zmm accumulators. The layer norms' affine parameters are folded into the following layer's weights
  * by the caller, so the norms here only centre and scale. GELU is the erf form, with erf by Abramowitz & Stegun
  * 7.1.26 (absolute error < 1.5e-7, the approximation PyTorch's vectorised CPU erf uses).
+ * bf16 blocks (compiled where the CPU has AMX-BF16) run the products on AMX tiles; see the bf16 section.
  * Needs AVX-512F; the Python loader (small_rows.py) compiles this file only where the CPU has it.
  */
 #include <immintrin.h>
@@ -36,9 +37,10 @@
         _mm_prefetch(p_ + PREFETCH_L1_BYTES + 64, _MM_HINT_T0);          \
     } while (0)
 
-/* One linear layer as column panels: w [ceil(out / 32)][in][32], b [ceil(out / 32) * 32]. */
+/* One linear layer as column panels: w [ceil(out / 32)][in][32] (float32), b [ceil(out / 32) * 32]. */
 typedef struct {
-    const float *w, *b;
+    const void *w; /* float32 panels, or bf16 AMX tiles (see the bf16 section) */
+    const float *b;
     int in, out;
 } dynfly_panels;
 
@@ -52,6 +54,14 @@ typedef struct {
 enum epilogue { PLAIN = 0, GELU = 1, RESIDUAL = 2 };
 
 /* ---------------------------------------------------------------------------------------------- vector math */
+static inline float bf16_to_float(uint16_t h) {
+    union {
+        uint32_t u;
+        float f;
+    } v = {(uint32_t)h << 16};
+    return v.f;
+}
+
 static inline __mmask16 first(int n) { return n >= 16 ? (__mmask16)0xFFFF : (__mmask16)((1u << n) - 1); }
 
 /* e^x, |relative error| < 2e-7 on [-87, 88]: 2^n 2^f with f in [-1/2, 1/2], 2^f by its degree-6 Taylor series */
@@ -99,6 +109,20 @@ static inline float dot(const float *a, const float *b, int n) {
 }
 
 /* ------------------------------------------------------------------------------------------------- linear */
+/* Stores one row's 32 panel columns (masks m0, m1: the real ones) after the epilogue. */
+static inline void finish_row(__m512 lo, __m512 hi, const float *res, float *y, __mmask16 m0, __mmask16 m1,
+                              enum epilogue epi) {
+    if (epi == GELU) {
+        lo = gelu16(lo);
+        hi = gelu16(hi);
+    } else if (epi == RESIDUAL) {
+        lo = _mm512_add_ps(lo, _mm512_maskz_loadu_ps(m0, res));
+        hi = _mm512_add_ps(hi, _mm512_maskz_loadu_ps(m1, res + 16));
+    }
+    _mm512_mask_storeu_ps(y, m0, lo);
+    _mm512_mask_storeu_ps(y + 16, m1, hi);
+}
+
 /* One panel (32 columns, `cols` of them real) times `m` <= 8 rows of x [.., K]; y, res [.., N]. Always inlined
  * with a literal `m`, so the accumulators stay in registers. */
 static inline __attribute__((always_inline)) void panel_rows(
@@ -118,28 +142,19 @@ static inline __attribute__((always_inline)) void panel_rows(
         }
     }
     const __mmask16 m0 = first(cols), m1 = cols > 16 ? first(cols - 16) : 0;
-    for (int i = 0; i < m; i++) {
-        if (epi == GELU) {
-            lo[i] = gelu16(lo[i]);
-            hi[i] = gelu16(hi[i]);
-        } else if (epi == RESIDUAL) {
-            lo[i] = _mm512_add_ps(lo[i], _mm512_maskz_loadu_ps(m0, res + (int64_t)i * N));
-            hi[i] = _mm512_add_ps(hi[i], _mm512_maskz_loadu_ps(m1, res + (int64_t)i * N + 16));
-        }
-        _mm512_mask_storeu_ps(y + (int64_t)i * N, m0, lo[i]);
-        _mm512_mask_storeu_ps(y + (int64_t)i * N + 16, m1, hi[i]);
-    }
+    for (int i = 0; i < m; i++) finish_row(lo[i], hi[i], res ? res + (int64_t)i * N : 0, y + (int64_t)i * N, m0, m1, epi);
 }
 
 /* Panels [first_panel, end_panel) of y [M, N] = epilogue(x [M, K] W^T + b); with RESIDUAL, y = res + x W^T + b
  * (res may be y itself). */
-static void linear_panels(const dynfly_panels *layer, const float *x, const float *res, float *y, int M,
+static void linear_panels(const dynfly_panels *layer, const void *x_rows, const float *res, float *y, int M,
                           enum epilogue epi, int first_panel, int end_panel) {
     const int K = layer->in, N = layer->out;
+    const float *x = x_rows;
     for (int p = first_panel; p < end_panel; p++) {
         const int cols = N - p * PANEL < PANEL ? N - p * PANEL : PANEL;
         const int64_t col = (int64_t)p * PANEL;
-        const float *w = layer->w + col * K, *b = layer->b + col;
+        const float *w = (const float *)layer->w + col * K, *b = layer->b + col;
         for (int r = 0; r < M; r += ROWS) {
             const float *xr = x + (int64_t)r * K, *rr = res ? res + (int64_t)r * N + col : 0;
             float *yr = y + (int64_t)r * N + col;
@@ -154,23 +169,32 @@ static void linear_panels(const dynfly_panels *layer, const float *x, const floa
 }
 
 /* ------------------------------------------------------------------------------------------------ threads */
-/* y = epilogue(x W^T + b) with the panels split over `threads` OpenMP threads. The library is linked against
- * libgomp.so.1, the soname of the runtime PyTorch loads first, so these are torch's own intra-op threads: they
- * neither compete with torch's spinning workers nor behave differently from torch's kernels after a fork. */
-static void linear(const dynfly_panels *layer, const float *x, const float *res, float *y, int M, enum epilogue epi,
-                   int threads) {
+/* A product over panels [first_panel, end_panel) of its columns; x is float32 rows or the bf16 rows of the AMX path */
+typedef void (*panel_range)(const dynfly_panels *layer, const void *x, const float *res, float *y, int M,
+                            enum epilogue epi, int first_panel, int end_panel);
+
+/* run(...) over all panels, split over `threads` OpenMP threads. The library is linked against libgomp.so.1, the
+ * soname of the runtime PyTorch loads first, so these are torch's own intra-op threads: they neither compete
+ * with torch's spinning workers nor behave differently from torch's kernels after a fork. */
+static void over_threads(panel_range run, const dynfly_panels *layer, const void *x, const float *res, float *y,
+                         int M, enum epilogue epi, int threads) {
     const int panels = (layer->out + PANEL - 1) / PANEL;
     const int parts = threads < panels ? threads : panels;
     if (parts <= 1) {
-        linear_panels(layer, x, res, y, M, epi, 0, panels);
+        run(layer, x, res, y, M, epi, 0, panels);
         return;
     }
 #pragma omp parallel num_threads(parts)
     {
         const int part = omp_get_thread_num(), count = omp_get_num_threads();
-        linear_panels(layer, x, res, y, M, epi, (int)((int64_t)panels * part / count),
-                      (int)((int64_t)panels * (part + 1) / count));
+        run(layer, x, res, y, M, epi, (int)((int64_t)panels * part / count),
+            (int)((int64_t)panels * (part + 1) / count));
     }
+}
+
+static void linear(const dynfly_panels *layer, const float *x, const float *res, float *y, int M, enum epilogue epi,
+                   int threads) {
+    over_threads(linear_panels, layer, x, res, y, M, epi, threads);
 }
 
 /* ------------------------------------------------------------------------------------- norm and attention */
@@ -233,6 +257,126 @@ static void attention(const float *qkv, float *out, int M, int tokens, int d, in
         }
     }
 }
+
+#ifdef __AMX_BF16__
+/* ------------------------------------------------------------------------------------------ bf16 on AMX */
+/* bf16 weights as AMX B tiles, [2 ceil(N / 32)][K32 / 32][16 k-pairs][16 columns][2] (K32: K rounded up to 32,
+ * zero-padded like the columns): each 16-column group's tiles follow each other 1 KiB apart, so a panel of 32
+ * columns streams two sequential runs. Activations stay float32 between the products; each product multiplies
+ * them rounded to bf16 (nearest even) into float32 tile accumulators. */
+#include <sys/syscall.h>
+#include <unistd.h>
+#define ARCH_REQ_XCOMP_PERM 0x1023
+#define XFEATURE_XTILEDATA 18
+#define TILE_ROWS 16
+#define TILE_BYTES 1024
+
+static inline int pad32(int n) { return (n + 31) / 32 * 32; }
+
+typedef struct {
+    uint8_t palette, start_row, reserved[14];
+    uint16_t colsb[16];
+    uint8_t rows[16];
+} tile_config;
+
+/* tmm0, tmm1: the two column groups' m x 16 float32 accumulators; tmm2: m rows x 32 bf16 of x; tmm3, tmm4: the
+ * groups' 16 k-pairs x 16 columns of weights */
+static void configure_tiles(int m) {
+    tile_config cfg = {0};
+    cfg.palette = 1;
+    for (int t = 0; t < 5; t++) {
+        cfg.rows[t] = t < 3 ? m : 16;
+        cfg.colsb[t] = 64;
+    }
+    _tile_loadconfig(&cfg);
+}
+
+static void amx_panels(const dynfly_panels *layer, const void *x_rows, const float *res, float *y, int M,
+                       enum epilogue epi, int first_panel, int end_panel) {
+    const int K32 = pad32(layer->in), N = layer->out, blocks = K32 / 32;
+    const uint16_t *x = x_rows, *w = layer->w;
+    float c[TILE_ROWS * PANEL];
+    for (int r = 0; r < M; r += TILE_ROWS) {
+        const int m = M - r < TILE_ROWS ? M - r : TILE_ROWS;
+        configure_tiles(m);
+        for (int p = first_panel; p < end_panel; p++) {
+            const uint16_t *w0 = w + (int64_t)2 * p * blocks * (TILE_BYTES / 2), *w1 = w0 + (int64_t)blocks * (TILE_BYTES / 2);
+            _tile_zero(0);
+            _tile_zero(1);
+            for (int kb = 0; kb < blocks; kb++) {
+                const int64_t at = (int64_t)kb * (TILE_BYTES / 2);
+                _mm_prefetch((const char *)(w0 + at) + PREFETCH_L2_BYTES, _MM_HINT_T1);
+                _mm_prefetch((const char *)(w1 + at) + PREFETCH_L2_BYTES, _MM_HINT_T1);
+                _tile_loadd(2, x + (int64_t)r * K32 + kb * 32, K32 * 2);
+                _tile_loadd(3, w0 + at, 64);
+                _tile_loadd(4, w1 + at, 64);
+                _tile_dpbf16ps(0, 2, 3);
+                _tile_dpbf16ps(1, 2, 4);
+            }
+            _tile_stored(0, c, PANEL * 4);
+            _tile_stored(1, c + 16, PANEL * 4);
+            const int cols = N - p * PANEL < PANEL ? N - p * PANEL : PANEL;
+            const __mmask16 m0 = first(cols), m1 = cols > 16 ? first(cols - 16) : 0;
+            const __m512 b0 = _mm512_loadu_ps(layer->b + p * PANEL), b1 = _mm512_loadu_ps(layer->b + p * PANEL + 16);
+            for (int i = 0; i < m; i++) {
+                const int64_t row = (int64_t)(r + i) * N + p * PANEL;
+                finish_row(_mm512_add_ps(_mm512_loadu_ps(c + i * PANEL), b0),
+                           _mm512_add_ps(_mm512_loadu_ps(c + i * PANEL + 16), b1), res ? res + row : 0, y + row, m0,
+                           m1, epi);
+            }
+        }
+    }
+    _tile_release();
+}
+
+/* float32 rows [M, K] -> bf16 rows [M, pad32(K)] (nearest even, zero-padded) */
+static void round_rows(const float *x, uint16_t *xb, int M, int K) {
+    const int K32 = pad32(K);
+    for (int64_t r = 0; r < M; r++)
+        for (int i = 0; i < K32; i += 16) {
+            const __m512 v = _mm512_maskz_loadu_ps(i < K ? first(K - i) : 0, x + r * K + i);
+            _mm256_storeu_si256((__m256i *)(xb + r * K32 + i), (__m256i)_mm512_cvtneps_pbh(v));
+        }
+}
+
+static void amx_linear(const dynfly_panels *layer, const float *x, uint16_t *xb, const float *res, float *y, int M,
+                       enum epilogue epi, int threads) {
+    round_rows(x, xb, M, layer->in);
+    over_threads(amx_panels, layer, xb, res, y, M, epi, threads);
+}
+
+/* 1 where this process may use AMX tiles (asked of the kernel once), else 0 */
+int dynfly_amx_ready(void) { return syscall(SYS_arch_prctl, ARCH_REQ_XCOMP_PERM, XFEATURE_XTILEDATA) == 0; }
+
+/* The block on bf16 rows x -> out [M, d] with bf16 AMX weights (dynfly_amx_ready() first); the residual stream,
+ * norms, attention and GELU in float32. Returns 0, or -1 where scratch memory could not be allocated. */
+int dynfly_encoder_block_bf16(const dynfly_block *blk, const uint16_t *x, uint16_t *out, int M, int tokens,
+                              int threads) {
+    const int d = blk->dim, hidden = blk->fc1.out, widest = pad32(hidden > d ? hidden : d);
+    const int64_t score_room = ((tokens + 15) / 16) * 16;
+    float *scratch = malloc(sizeof(float) * ((int64_t)M * (7 * d + hidden) + score_room) +
+                            sizeof(uint16_t) * (int64_t)M * widest);
+    if (!scratch) return -1;
+    float *xf = scratch, *h = xf + (int64_t)M * d, *qkv = h + (int64_t)M * d, *a = qkv + (int64_t)M * 3 * d;
+    float *o = a + (int64_t)M * d, *f = o + (int64_t)M * d, *scores = f + (int64_t)M * hidden;
+    uint16_t *xb = (uint16_t *)(scores + score_room);
+    for (int64_t i = 0; i < (int64_t)M * d; i++) xf[i] = bf16_to_float(x[i]);
+    normalise_rows(xf, h, M, d, blk->eps1);
+    amx_linear(&blk->qkv, h, xb, 0, qkv, M, PLAIN, threads);
+    attention(qkv, a, M, tokens, d, blk->heads, scores);
+    amx_linear(&blk->proj, a, xb, xf, o, M, RESIDUAL, threads);
+    normalise_rows(o, h, M, d, blk->eps2);
+    amx_linear(&blk->fc1, h, xb, 0, f, M, GELU, threads);
+    amx_linear(&blk->fc2, f, xb, o, o, M, RESIDUAL, threads);
+    for (int64_t i = 0; i < (int64_t)M * d; i += 16) {
+        const int64_t left = (int64_t)M * d - i;
+        const __m256i v = (__m256i)_mm512_cvtneps_pbh(_mm512_maskz_loadu_ps(first(left > 16 ? 16 : (int)left), o + i));
+        _mm256_mask_storeu_epi16(out + i, first(left > 16 ? 16 : (int)left), v);
+    }
+    free(scratch);
+    return 0;
+}
+#endif
 
 /* ---------------------------------------------------------------------------------------------- exported */
 /* y [M, N] = x [M, K] W^T + b, then + res [M, N] where res is not NULL, else GELU where `gelu` is set; the

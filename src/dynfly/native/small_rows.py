@@ -1,30 +1,41 @@
-"""The Spline-DiT's encoder block at a few rows, fused in native code (``small_rows.c``), float32 on AVX-512 CPUs.
+"""The Spline-DiT's encoder block at a few rows, fused in native code (``small_rows.c``), on AVX-512 CPUs.
 
 At batch 1 the sampler runs 8 control-point tokens through each block; there a block is bound by streaming its
 weights and by the per-call overhead of the small operations between the products. One call of
-:func:`encoder_block` runs a whole block on weights packed once (:class:`EncoderBlockWeights`): column panels read
-front to back, layer-norm affines folded into the following layer, attention and GELU in registers. The
-products are split over torch's intra-op threads (the library shares torch's OpenMP runtime); :func:`use_for` says
-where the fused block is the faster path.
+:func:`encoder_block` runs a whole block on weights packed once (:class:`EncoderBlockWeights`): layer-norm affines
+folded into the following layer, attention and GELU in registers, the residual stream in float32.
+
+- float32: the products read float32 column panels front to back with FMA;
+- bfloat16 (where the CPU has AMX-BF16): bf16 weights as AMX tiles, activations rounded to bf16 for each product,
+  float32 accumulation; the block's input and output are the bf16 network's rows.
+
+The products are split over torch's intra-op threads (the library shares torch's OpenMP runtime). :func:`use_for`
+says where the fused block is the faster path; :func:`disabled` turns it off for side-by-side measurements.
 """
 
 from __future__ import annotations
 
 import contextlib
 import ctypes
+import functools
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 
 import torch
 from torch import Tensor, nn
 
-from dynfly.native.build import load, unavailable_reason
+from dynfly.native.build import cpu_flags, load, unavailable_reason
 
 SOURCE = "small_rows.c"
 #: columns per panel of the packed weights
 PANEL = 32
+#: bf16 weights are padded to whole AMX tiles of 32 k values
+AMX_K = 32
 #: rows (samples x tokens) up to which the fused block is used; beyond, oneDNN's blocked products are faster
 MAX_ROWS = 32
+_BASE_FLAGS = ("-mavx512f", "-mfma", "-fno-math-errno", "-fopenmp")
+_AMX_CPU = ("amx_tile", "amx_bf16", "avx512_bf16", "avx512bw", "avx512vl")
+_AMX_FLAGS = ("-mavx512bw", "-mavx512vl", "-mavx512bf16", "-mamx-tile", "-mamx-bf16")
 _enabled = True
 
 
@@ -50,41 +61,56 @@ class _Block(ctypes.Structure):
     )
 
 
+def _amx_cpu() -> bool:
+    return all(flag in cpu_flags() for flag in _AMX_CPU)
+
+
 def _library() -> ctypes.CDLL | None:
-    lib = load(SOURCE, ("avx512f",), ("-mavx512f", "-mfma", "-fno-math-errno", "-fopenmp"))
+    flags = _BASE_FLAGS + (_AMX_FLAGS if _amx_cpu() else ())
+    lib = load(SOURCE, ("avx512f",), flags)
     if lib is not None and not getattr(lib, "_typed", False):
+        block_args = [ctypes.POINTER(_Block)] + [ctypes.c_void_p] * 2 + [ctypes.c_int] * 3
         lib.dynfly_linear_f32.argtypes = (
             [ctypes.POINTER(_Panels)] + [ctypes.c_void_p] * 3 + [ctypes.c_int] * 3
         )
         lib.dynfly_linear_f32.restype = None
-        lib.dynfly_encoder_block_f32.argtypes = (
-            [ctypes.POINTER(_Block)] + [ctypes.c_void_p] * 2 + [ctypes.c_int] * 3
-        )
+        lib.dynfly_encoder_block_f32.argtypes = block_args
         lib.dynfly_encoder_block_f32.restype = ctypes.c_int
+        if hasattr(lib, "dynfly_encoder_block_bf16"):
+            lib.dynfly_encoder_block_bf16.argtypes = block_args
+            lib.dynfly_encoder_block_bf16.restype = ctypes.c_int
+            lib.dynfly_amx_ready.restype = ctypes.c_int
         lib._typed = True
     return lib
 
 
 def available() -> bool:
-    """True where the kernels compiled and loaded on this machine (see :mod:`dynfly.native.build`)."""
+    """True where the float32 kernels compiled and loaded on this machine (see :mod:`dynfly.native.build`)."""
     return _library() is not None
 
 
+@functools.cache
+def bf16_available() -> bool:
+    """True where the bf16 block runs: the library built with AMX and the kernel lets this process use the tiles."""
+    lib = _library()
+    return lib is not None and hasattr(lib, "dynfly_encoder_block_bf16") and bool(lib.dynfly_amx_ready())
+
+
 def status() -> str:
-    """ "on", or why the kernels are not used (for reports)."""
-    return "on" if available() else f"off ({unavailable_reason(SOURCE)})"
+    """ "on" (with "+ bf16 AMX" where that runs), or why the kernels are not used (for reports)."""
+    if not available():
+        return f"off ({unavailable_reason(SOURCE)})"
+    return "on + bf16 AMX" if bf16_available() else "on (float32 only: no AMX-BF16)"
 
 
 def use_for(x: Tensor) -> bool:
-    """True where :func:`encoder_block` is the faster path for rows ``x`` ``[R, d]``: float32 on the CPU, at most
-    :data:`MAX_ROWS` rows, kernels available, not inside :func:`disabled`."""
-    return (
-        _enabled
-        and x.shape[0] <= MAX_ROWS
-        and x.dtype == torch.float32
-        and x.device.type == "cpu"
-        and available()
-    )
+    """True where :func:`encoder_block` is the faster path for rows ``x`` ``[R, d]``: float32 (or bf16 where
+    :func:`bf16_available`) on the CPU, at most :data:`MAX_ROWS` rows, not inside :func:`disabled`."""
+    if not _enabled or x.shape[0] > MAX_ROWS or x.device.type != "cpu":
+        return False
+    if x.dtype == torch.float32:
+        return available()
+    return x.dtype == torch.bfloat16 and bf16_available()
 
 
 @contextlib.contextmanager
@@ -100,8 +126,12 @@ def disabled() -> Iterator[None]:
 
 @dataclass(frozen=True)
 class PanelWeight:
-    """A linear layer ``[N, K]`` as float32 column panels ``[ceil(N / 32), K, 32]`` (the last one zero-padded) and
-    its bias ``[ceil(N / 32) * 32]`` (zeros where the layer has none)."""
+    """A linear layer ``[N, K]`` packed for the kernels, with its bias as float32 ``[ceil(N / 32) * 32]``
+    (zero-padded; zeros where the layer has none).
+
+    float32: column panels ``[ceil(N / 32), K, 32]``; bf16: AMX tiles ``[2 ceil(N / 32), K32 / 32, 16, 16, 2]``
+    (column group, k block, k pair, column, pair member; ``K32`` is ``K`` rounded up to 32). Padding is zeros.
+    """
 
     panels: Tensor
     bias: Tensor
@@ -113,25 +143,40 @@ class PanelWeight:
         layer = _Panels(self.panels.data_ptr(), self.bias.data_ptr(), self.in_features, self.out_features)
         object.__setattr__(self, "struct", layer)
 
+    @property
+    def dtype(self) -> torch.dtype:
+        return self.panels.dtype
+
     @classmethod
     def pack(cls, linear: nn.Linear, norm: nn.LayerNorm | None = None) -> PanelWeight:
-        """The panels of ``linear`` (float32, CPU); with ``norm``, of ``linear(norm(x))`` with the norm's affine
-        folded in (``W diag(gamma)``, ``b + W beta``, computed in float64), so that the kernel only normalises."""
+        """The packed ``linear`` (float32 or bf16 as its weight, CPU); with ``norm``, of ``linear(norm(x))`` with the
+        norm's affine folded in (``W diag(gamma)``, ``b + W beta``, in float64 then rounded once)."""
         weight = linear.weight.detach()
-        if weight.dtype != torch.float32 or weight.device.type != "cpu":
-            raise ValueError(f"PanelWeight: a float32 CPU layer, got {weight.dtype} on {weight.device}")
+        if weight.dtype not in (torch.float32, torch.bfloat16) or weight.device.type != "cpu":
+            raise ValueError(
+                f"PanelWeight: a float32 or bf16 CPU layer, got {weight.dtype} on {weight.device}"
+            )
         n, k = weight.shape
         w64 = weight.double()
         b64 = torch.zeros(n, dtype=torch.float64) if linear.bias is None else linear.bias.detach().double()
         if norm is not None and norm.weight is not None:
-            b64 = b64 + (w64 @ norm.bias.detach().double() if norm.bias is not None else 0.0)
+            if norm.bias is not None:
+                b64 = b64 + w64 @ norm.bias.detach().double()
             w64 = w64 * norm.weight.detach().double()
-        count = -(-n // PANEL)
-        padded = torch.zeros(count * PANEL, k, dtype=torch.float32)
-        padded[:n] = w64.float()
-        bias = torch.zeros(count * PANEL, dtype=torch.float32)
+        columns = -(-n // PANEL) * PANEL
+        bias = torch.zeros(columns, dtype=torch.float32)
         bias[:n] = b64.float()
-        return cls(padded.view(count, PANEL, k).transpose(1, 2).contiguous(), bias, k, n)
+        if weight.dtype == torch.float32:
+            padded = torch.zeros(columns, k, dtype=torch.float32)
+            padded[:n] = w64.float()
+            panels = padded.view(columns // PANEL, PANEL, k).transpose(1, 2).contiguous()
+        else:
+            k32 = -(-k // AMX_K) * AMX_K
+            padded = torch.zeros(columns, k32, dtype=torch.bfloat16)
+            padded[:n, :k] = w64.to(torch.bfloat16)
+            groups = padded.view(columns // 16, 16, k32 // AMX_K, AMX_K // 2, 2)
+            panels = groups.permute(0, 2, 3, 1, 4).contiguous()
+        return cls(panels, bias, k, n)
 
 
 @dataclass(frozen=True)
@@ -153,6 +198,10 @@ class EncoderBlockWeights:
         block = _Block(self.qkv.struct, self.proj.struct, self.fc1.struct, self.fc2.struct, dim, self.heads)
         block.eps1, block.eps2 = self.eps1, self.eps2
         object.__setattr__(self, "struct", block)
+
+    @property
+    def dtype(self) -> torch.dtype:
+        return self.qkv.dtype
 
     @classmethod
     def pack(
@@ -189,24 +238,28 @@ def _lib_or_raise() -> ctypes.CDLL:
     return lib
 
 
-def _rows(x: Tensor, width: int, what: str) -> Tensor:
-    if x.dim() != 2 or x.shape[1] != width or x.dtype != torch.float32 or x.device.type != "cpu":
+def _rows(x: Tensor, width: int, dtype: torch.dtype, what: str) -> Tensor:
+    if x.dim() != 2 or x.shape[1] != width or x.dtype != dtype or x.device.type != "cpu":
         raise ValueError(
-            f"{what}: float32 CPU rows [R, {width}], got {tuple(x.shape)} {x.dtype} on {x.device}"
+            f"{what}: {dtype} CPU rows [R, {width}], got {tuple(x.shape)} {x.dtype} on {x.device}"
         )
     return x.contiguous()
 
 
 def linear(x: Tensor, weight: PanelWeight, residual: Tensor | None = None, gelu: bool = False) -> Tensor:
-    """``x W^T + b`` ``[M, N]`` for rows ``x`` ``[M, K]``, plus ``residual`` ``[M, N]`` or through the erf GELU
-    (not both)."""
+    """``x W^T + b`` ``[M, N]`` for float32 rows ``x`` ``[M, K]``, plus ``residual`` ``[M, N]`` or through the erf
+    GELU (not both)."""
     lib = _lib_or_raise()
-    x = _rows(x, weight.in_features, "small_rows.linear")
+    x = _rows(x, weight.in_features, torch.float32, "small_rows.linear")
+    if weight.dtype != torch.float32:
+        raise ValueError(f"small_rows.linear: float32 weights, got {weight.dtype}")
     if residual is not None and gelu:
         raise ValueError("small_rows.linear: a residual or GELU epilogue, not both")
-    res = None if residual is None else _rows(residual, weight.out_features, "small_rows.linear residual")
-    if res is not None and res.shape[0] != x.shape[0]:
-        raise ValueError(f"small_rows.linear: residual rows {res.shape[0]} != x rows {x.shape[0]}")
+    res = None
+    if residual is not None:
+        res = _rows(residual, weight.out_features, torch.float32, "small_rows.linear residual")
+        if res.shape[0] != x.shape[0]:
+            raise ValueError(f"small_rows.linear: residual rows {res.shape[0]} != x rows {x.shape[0]}")
     out = torch.empty(x.shape[0], weight.out_features)
     res_ptr = None if res is None else res.data_ptr()
     threads = torch.get_num_threads()
@@ -217,17 +270,24 @@ def linear(x: Tensor, weight: PanelWeight, residual: Tensor | None = None, gelu:
 
 
 def encoder_block(x: Tensor, tokens: int, weights: EncoderBlockWeights) -> Tensor:
-    """The block applied to rows ``x`` ``[B * tokens, d]`` (sample-major) -> ``[B * tokens, d]``."""
+    """The block applied to rows ``x`` ``[B * tokens, d]`` (sample-major, the weights' dtype) -> ``[B * tokens, d]``."""
     lib = _lib_or_raise()
-    x = _rows(x, weights.proj.out_features, "small_rows.encoder_block")
+    x = _rows(x, weights.proj.out_features, weights.dtype, "small_rows.encoder_block")
     if x.shape[0] % tokens:
         raise ValueError(
             f"small_rows.encoder_block: {x.shape[0]} rows are not whole samples of {tokens} tokens"
         )
+    if x.dtype == torch.bfloat16 and not bf16_available():
+        raise RuntimeError(f"small_rows.encoder_block: bf16 needs AMX-BF16 ({status()})")
+    run = lib.dynfly_encoder_block_f32 if x.dtype == torch.float32 else lib.dynfly_encoder_block_bf16
     out = torch.empty_like(x)
-    threads = torch.get_num_threads()
-    if lib.dynfly_encoder_block_f32(
-        ctypes.byref(weights.struct), x.data_ptr(), out.data_ptr(), x.shape[0], tokens, threads
+    if run(
+        ctypes.byref(weights.struct),
+        x.data_ptr(),
+        out.data_ptr(),
+        x.shape[0],
+        tokens,
+        torch.get_num_threads(),
     ):
         raise MemoryError("small_rows.encoder_block: no scratch memory for the block")
     return out
