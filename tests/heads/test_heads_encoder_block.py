@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import copy
 
 import pytest
@@ -11,6 +12,7 @@ from torch import nn
 
 from dynfly.heads import SplineDiTHead
 from dynfly.heads.layers import PreNormEncoderBlock, onednn_linear_available
+from dynfly.native import small_rows
 
 D, HEADS, TOKENS, BATCH = 32, 4, 8, 3
 needs_onednn = pytest.mark.skipif(not onednn_linear_available(), reason="needs oneDNN (MKL-DNN) CPU kernels")
@@ -58,16 +60,21 @@ def test_legacy_transformer_encoder_checkpoint_loads_into_the_head() -> None:
 
 
 @needs_onednn
+@pytest.mark.parametrize("native", [False, True], ids=["onednn", "native"])
 @pytest.mark.parametrize("dtype, atol", [(torch.float32, 1e-5), (torch.bfloat16, 0.1)])
-def test_packed_block_equals_the_plain_block(dtype: torch.dtype, atol: float) -> None:
+def test_packed_block_equals_the_plain_block(dtype: torch.dtype, atol: float, native: bool) -> None:
+    """Packed, the block runs oneDNN's products or, where it fits and compiled, the fused native block."""
     block = PreNormEncoderBlock(D, HEADS).to(dtype)
     block.load_state_dict(_torch_layer().to(dtype).state_dict())
     block.eval()
     x = torch.randn(BATCH * TOKENS, D).to(dtype)
-    with torch.no_grad():
+    if native and not small_rows.use_for(x, block.fc1.out_features):
+        pytest.skip(f"the native block does not run here ({small_rows.status()})")
+    with torch.no_grad(), contextlib.nullcontext() if native else small_rows.disabled():
         plain = block(x, TOKENS)
         block.pack(rows_hint=TOKENS)
         packed = block(x, TOKENS)
+        assert (block._native is not None) is native
         assert block.train()(x, TOKENS).dtype == dtype and block.eval() is block  # training ignores the packs
     assert plain.abs().max() > 0.5
     torch.testing.assert_close(packed.float(), plain.float(), atol=atol, rtol=0)

@@ -156,8 +156,8 @@ class PreNormEncoderBlock(nn.Module):
 
     Rows ``[B * N, d]`` keep every linear layer one GEMM over the whole batch. In eval mode, after
     :meth:`pack`, the CPU path runs the linear layers on pre-packed oneDNN weights with GELU and the residual adds
-    fused in, and at a few float32 rows on one thread the whole block as one native call
-    (:mod:`dynfly.native.small_rows`, where it compiled). State dicts of ``nn.TransformerEncoderLayer``
+    fused in, or, where its scratch fits (:func:`dynfly.native.small_rows.use_for`: batch 64 of 8 tokens at the
+    paper's size), the whole block as one native call (:mod:`dynfly.native.small_rows`, where it compiled). State dicts of ``nn.TransformerEncoderLayer``
     (``self_attn.in_proj_weight``, ``linear1`` ...) load.
     """
 
@@ -200,7 +200,7 @@ class PreNormEncoderBlock(nn.Module):
         """Rows ``x`` ``[B * N, d]`` (``N = tokens`` per sample, sample-major) -> ``[B * N, d]``."""
         rows, dim = x.shape
         packed = None if self.training else self._packed
-        if packed and small_rows.use_for(x):
+        if packed and small_rows.use_for(x, self.fc1.out_features):
             return small_rows.encoder_block(x, tokens, self._native_weights())
         qkv = packed["qkv"](self.norm1(x)) if packed else self.qkv(self.norm1(x))
         q, k, v = qkv.view(rows // tokens, tokens, 3, self.heads, dim // self.heads).permute(2, 0, 3, 1, 4)

@@ -1,4 +1,4 @@
-/* Transformer inference at a few rows, float32, AVX-512: the Spline-DiT's pre-norm encoder block, fused.
+/* Transformer inference at few to moderate rows on AVX-512 CPUs: the Spline-DiT's pre-norm encoder block, fused.
  *
  * The batch-1 sampler runs 8 control-point tokens through every block, 10 times per trajectory. At so few rows
  * the linear layers are bound by streaming their weights, and the small operations between them (layer norms,
@@ -296,11 +296,19 @@ static void amx_panels(const dynfly_panels *layer, const void *x_rows, const flo
     const int K32 = pad32(layer->in), N = layer->out, blocks = K32 / 32;
     const uint16_t *x = x_rows, *w = layer->w;
     float c[TILE_ROWS * PANEL];
-    for (int r = 0; r < M; r += TILE_ROWS) {
-        const int m = M - r < TILE_ROWS ? M - r : TILE_ROWS;
-        configure_tiles(m);
-        for (int p = first_panel; p < end_panel; p++) {
-            const uint16_t *w0 = w + (int64_t)2 * p * blocks * (TILE_BYTES / 2), *w1 = w0 + (int64_t)blocks * (TILE_BYTES / 2);
+    int configured = 0;
+    /* panels outer, rows inner: a panel's tiles (K32 x 32 bf16) stay in L2 while every row block passes */
+    for (int p = first_panel; p < end_panel; p++) {
+        const uint16_t *w0 = w + (int64_t)2 * p * blocks * (TILE_BYTES / 2), *w1 = w0 + (int64_t)blocks * (TILE_BYTES / 2);
+        const int cols = N - p * PANEL < PANEL ? N - p * PANEL : PANEL;
+        const __mmask16 m0 = first(cols), m1 = cols > 16 ? first(cols - 16) : 0;
+        const __m512 b0 = _mm512_loadu_ps(layer->b + p * PANEL), b1 = _mm512_loadu_ps(layer->b + p * PANEL + 16);
+        for (int r = 0; r < M; r += TILE_ROWS) {
+            const int m = M - r < TILE_ROWS ? M - r : TILE_ROWS;
+            if (m != configured) {
+                configure_tiles(m);
+                configured = m;
+            }
             _tile_zero(0);
             _tile_zero(1);
             for (int kb = 0; kb < blocks; kb++) {
@@ -315,9 +323,6 @@ static void amx_panels(const dynfly_panels *layer, const void *x_rows, const flo
             }
             _tile_stored(0, c, PANEL * 4);
             _tile_stored(1, c + 16, PANEL * 4);
-            const int cols = N - p * PANEL < PANEL ? N - p * PANEL : PANEL;
-            const __mmask16 m0 = first(cols), m1 = cols > 16 ? first(cols - 16) : 0;
-            const __m512 b0 = _mm512_loadu_ps(layer->b + p * PANEL), b1 = _mm512_loadu_ps(layer->b + p * PANEL + 16);
             for (int i = 0; i < m; i++) {
                 const int64_t row = (int64_t)(r + i) * N + p * PANEL;
                 finish_row(_mm512_add_ps(_mm512_loadu_ps(c + i * PANEL), b0),

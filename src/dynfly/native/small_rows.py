@@ -1,7 +1,8 @@
-"""The Spline-DiT's encoder block at a few rows, fused in native code (``small_rows.c``), on AVX-512 CPUs.
+"""The Spline-DiT's encoder block fused in native code (``small_rows.c``), on AVX-512 CPUs, for few to moderate rows.
 
 At batch 1 the sampler runs 8 control-point tokens through each block; there a block is bound by streaming its
-weights and by the per-call overhead of the small operations between the products. One call of
+weights and by the per-call overhead of the small operations between the products; up to batch 64 the fused block
+still beats PyTorch's ops on oneDNN products (:data:`MAX_SCRATCH_BYTES`). One call of
 :func:`encoder_block` runs a whole block on weights packed once (:class:`EncoderBlockWeights`): layer-norm affines
 folded into the following layer, attention and GELU in registers, the residual stream in float32.
 
@@ -31,8 +32,10 @@ SOURCE = "small_rows.c"
 PANEL = 32
 #: bf16 weights are padded to whole AMX tiles of 32 k values
 AMX_K = 32
-#: rows (samples x tokens) up to which the fused block is used; beyond, oneDNN's blocked products are faster
-MAX_ROWS = 32
+#: the block's float32 scratch (rows x (5 d + hidden) x 4 bytes) up to which it is used. Measured against the
+#: oneDNN path (6 blocks, 1 and 2 threads): d = 512 faster up to 512 rows (1.2-2x; 9.4 MB), slower at 2048 (38 MB);
+#: d = 128 faster or even up to 2048 rows (9.4 MB)
+MAX_SCRATCH_BYTES = 16 << 20
 _BASE_FLAGS = ("-mavx512f", "-mfma", "-fno-math-errno", "-fopenmp")
 _AMX_CPU = ("amx_tile", "amx_bf16", "avx512_bf16", "avx512bw", "avx512vl")
 _AMX_FLAGS = ("-mavx512bw", "-mavx512vl", "-mavx512bf16", "-mamx-tile", "-mamx-bf16")
@@ -103,10 +106,20 @@ def status() -> str:
     return "on + bf16 AMX" if bf16_available() else "on (float32 only: no AMX-BF16)"
 
 
-def use_for(x: Tensor) -> bool:
-    """True where :func:`encoder_block` is the faster path for rows ``x`` ``[R, d]``: float32 (or bf16 where
-    :func:`bf16_available`) on the CPU, at most :data:`MAX_ROWS` rows, not inside :func:`disabled`."""
-    if not _enabled or x.shape[0] > MAX_ROWS or x.device.type != "cpu":
+def scratch_bytes(rows: int, dim: int, hidden: int) -> int:
+    """Bytes of float32 scratch the block uses for ``rows`` rows of width ``dim`` and MLP width ``hidden``."""
+    return 4 * rows * (5 * dim + hidden)
+
+
+def use_for(x: Tensor, hidden: int) -> bool:
+    """True where :func:`encoder_block` is the faster path for rows ``x`` ``[R, d]`` of a block with MLP width
+    ``hidden``: float32 (or bf16 where :func:`bf16_available`) on the CPU, scratch within
+    :data:`MAX_SCRATCH_BYTES`, not inside :func:`disabled`."""
+    if (
+        not _enabled
+        or x.device.type != "cpu"
+        or scratch_bytes(x.shape[0], x.shape[1], hidden) > MAX_SCRATCH_BYTES
+    ):
         return False
     if x.dtype == torch.float32:
         return available()
