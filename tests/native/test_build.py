@@ -57,3 +57,15 @@ def test_a_missing_or_failing_compiler_is_reported(fresh, monkeypatch: pytest.Mo
     assert build.load(SOURCE, NEEDS, FLAGS) is None
     assert build.unavailable_reason(SOURCE).startswith("compiling small_rows.c failed")
     assert not list(fresh.glob("*.so"))  # nothing half-built is left to load
+
+
+@pytest.mark.skipif(shutil.which("cc") is None or "avx512f" not in build.cpu_flags(), reason="needs cc, AVX-512")
+def test_a_compiler_without_the_amx_flags_still_gives_the_float32_kernels(fresh, monkeypatch) -> None:
+    from dynfly.native import small_rows
+
+    monkeypatch.setattr(small_rows, "_amx_cpu", lambda: True)
+    monkeypatch.setattr(small_rows, "_AMX_FLAGS", ("-mno-such-amx-flag",))
+    lib = small_rows._library()
+    assert lib is not None and hasattr(lib, "dynfly_encoder_block_f32")
+    assert not hasattr(lib, "dynfly_encoder_block_bf16")
+    assert build.unavailable_reason(SOURCE) is None  # the fallback loaded

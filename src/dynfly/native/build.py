@@ -74,9 +74,11 @@ def load(source: str, cpu_needs: tuple[str, ...], flags: tuple[str, ...]) -> cty
         except (OSError, subprocess.SubprocessError) as err:
             return _unavailable(source, f"compiling {source} failed: {err}")
     try:
-        return ctypes.CDLL(str(target))
+        lib = ctypes.CDLL(str(target))
     except OSError as err:
         return _unavailable(source, f"loading {target} failed: {err}")
+    _reasons.pop(source, None)
+    return lib
 
 
 def _compile(code: bytes, command: list[str], target: Path) -> None:

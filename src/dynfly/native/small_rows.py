@@ -69,8 +69,9 @@ def _amx_cpu() -> bool:
 
 
 def _library() -> ctypes.CDLL | None:
-    flags = _BASE_FLAGS + (_AMX_FLAGS if _amx_cpu() else ())
-    lib = load(SOURCE, ("avx512f",), flags)
+    lib = load(SOURCE, ("avx512f",), _BASE_FLAGS + _AMX_FLAGS) if _amx_cpu() else None
+    if lib is None:  # no AMX, or a compiler that does not know its flags: the float32 kernels alone
+        lib = load(SOURCE, ("avx512f",), _BASE_FLAGS)
     if lib is not None and not getattr(lib, "_typed", False):
         block_args = [ctypes.POINTER(_Block)] + [ctypes.c_void_p] * 2 + [ctypes.c_int] * 3
         lib.dynfly_linear_f32.argtypes = (
