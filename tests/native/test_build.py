@@ -59,7 +59,9 @@ def test_a_missing_or_failing_compiler_is_reported(fresh, monkeypatch: pytest.Mo
     assert not list(fresh.glob("*.so"))  # nothing half-built is left to load
 
 
-@pytest.mark.skipif(shutil.which("cc") is None or "avx512f" not in build.cpu_flags(), reason="needs cc, AVX-512")
+@pytest.mark.skipif(
+    shutil.which("cc") is None or "avx512f" not in build.cpu_flags(), reason="needs cc, AVX-512"
+)
 def test_a_compiler_without_the_amx_flags_still_gives_the_float32_kernels(fresh, monkeypatch) -> None:
     from dynfly.native import small_rows
 

@@ -101,6 +101,7 @@ class PackedLinear:
     """An inference-only snapshot of an ``nn.Linear`` for the CPU, laid out once for the fastest small-batch
     product: bf16 and large float32 weights ``[out, in]`` reordered into oneDNN's blocked layout (GELU or a residual
     add fused into the product), small float32 ones (:data:`SMALL_LAYER_WEIGHTS`) transposed for MKL's ``addmm``.
+    The layout is built on the first product (where the fused native block runs instead, never).
 
     ``rows_hint`` is the row count the oneDNN layout is tuned for (the batch-1 token count). The snapshot does not
     follow later updates of the layer: its owner rebuilds it when the weights change.
@@ -113,12 +114,22 @@ class PackedLinear:
         self.in_features, self.out_features = linear.in_features, linear.out_features
         self.bias = None if linear.bias is None else linear.bias.detach()
         self.transposed = weight.dtype == torch.float32 and weight.numel() <= SMALL_LAYER_WEIGHTS
-        if self.transposed:
-            self.weight = weight.t().contiguous()  # [in, out]
-            if self.bias is None:
-                self.bias = torch.zeros(self.out_features, dtype=weight.dtype)
-        else:
-            self.weight = torch.ops.mkldnn._reorder_linear_weight(weight, max(1, rows_hint))
+        self.rows_hint = max(1, rows_hint)
+        self._source: Tensor | None = weight
+        self._weight: Tensor | None = None
+
+    @property
+    def weight(self) -> Tensor:
+        """The oneDNN-packed weight, or the transposed ``[in, out]`` one of a small float32 layer."""
+        if self._weight is None:
+            weight, self._source = self._source, None
+            if self.transposed:
+                self._weight = weight.t().contiguous()
+                if self.bias is None:
+                    self.bias = torch.zeros(self.out_features, dtype=weight.dtype)
+            else:
+                self._weight = torch.ops.mkldnn._reorder_linear_weight(weight, self.rows_hint)
+        return self._weight
 
     def __call__(self, x: Tensor, activation: str = "none") -> Tensor:
         """``activation(x W^T + b)`` for rows ``x`` ``[R, in]``; ``activation`` "none" or "gelu" (erf)."""
