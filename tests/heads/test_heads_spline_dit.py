@@ -123,7 +123,7 @@ def test_bf16_few_rows_run_the_native_amx_blocks_and_stay_close_to_fp32(monkeypa
 @pytest.mark.skipif(not small_rows.available(), reason=f"native kernels {small_rows.status()}")
 @pytest.mark.parametrize("batch", [1, 4])
 def test_few_rows_run_the_native_blocks_and_equal_the_eager_sampler(batch: int, monkeypatch) -> None:
-    """Where the block's scratch fits (``small_rows.MAX_SCRATCH_BYTES``) every encoder block is one native call; the
+    """Where it is the faster path (``small_rows.use_for``) every encoder block is one native call; the
     trajectories equal the eager sampler's, and the oneDNN path's, within the fast path's tolerance."""
     head = _randomised(SplineDiTHead(CONTEXT_DIM, HORIZON, **TINY))
     intent, noise = _intent(batch=batch), _noise(batch=batch)

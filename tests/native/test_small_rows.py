@@ -172,3 +172,18 @@ def test_bad_inputs_name_the_shapes() -> None:
         )
     with pytest.raises(ValueError, match="residual or GELU"):
         small_rows.linear(torch.randn(2, 32), weights.proj, torch.randn(2, 32), gelu=True)
+
+
+def test_use_for_follows_the_measured_crossovers() -> None:
+    """float32 up to FLOAT32_MAX_ROWS rows; bf16 while the scratch fits; never inside ``disabled()``."""
+    cap = small_rows.FLOAT32_MAX_ROWS
+    assert small_rows.use_for(torch.zeros(cap, 512), 2048)
+    assert not small_rows.use_for(torch.zeros(cap + 1, 512), 2048)
+    assert small_rows.scratch_bytes(512, 512, 2048) == 512 * (5 * 512 + 2048) * 4
+    if small_rows.bf16_available():
+        assert small_rows.use_for(torch.zeros(512, 512, dtype=torch.bfloat16), 2048)  # 9.4 MB
+        assert not small_rows.use_for(torch.zeros(2048, 512, dtype=torch.bfloat16), 2048)  # 38 MB
+    assert not small_rows.use_for(torch.zeros(8, 512, dtype=torch.float64), 2048)
+    with small_rows.disabled():
+        assert not small_rows.use_for(torch.zeros(8, 512), 2048)
+    assert small_rows.use_for(torch.zeros(8, 512), 2048)

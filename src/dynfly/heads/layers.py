@@ -167,8 +167,9 @@ class PreNormEncoderBlock(nn.Module):
 
     Rows ``[B * N, d]`` keep every linear layer one GEMM over the whole batch. In eval mode, after
     :meth:`pack`, the CPU path runs the linear layers on pre-packed oneDNN weights with GELU and the residual adds
-    fused in, or, where its scratch fits (:func:`dynfly.native.small_rows.use_for`: batch 64 of 8 tokens at the
-    paper's size), the whole block as one native call (:mod:`dynfly.native.small_rows`, where it compiled). State dicts of ``nn.TransformerEncoderLayer``
+    fused in, or, where that is faster (:func:`dynfly.native.small_rows.use_for`: up to batch 16 in float32, 64 in
+    bf16, of 8 tokens at the paper's size), the whole block as one native call (:mod:`dynfly.native.small_rows`,
+    where it compiled). State dicts of ``nn.TransformerEncoderLayer``
     (``self_attn.in_proj_weight``, ``linear1`` ...) load.
     """
 

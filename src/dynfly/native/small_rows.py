@@ -1,8 +1,8 @@
 """The Spline-DiT's encoder block fused in native code (``small_rows.c``), on AVX-512 CPUs, for few to moderate rows.
 
 At batch 1 the sampler runs 8 control-point tokens through each block; there a block is bound by streaming its
-weights and by the per-call overhead of the small operations between the products; up to batch 64 the fused block
-still beats PyTorch's ops on oneDNN products (:data:`MAX_SCRATCH_BYTES`). One call of
+weights and by the per-call overhead of the small operations between the products; up to batch 16 in float32 and
+64 in bf16 (at the paper's size) the fused block still beats PyTorch's ops on oneDNN products (:func:`use_for`). One call of
 :func:`encoder_block` runs a whole block on weights packed once (:class:`EncoderBlockWeights`): layer-norm affines
 folded into the following layer, attention and GELU in registers, the residual stream in float32.
 
@@ -33,9 +33,12 @@ PANEL = 32
 #: bf16 weights are padded to whole AMX tiles of 32 k values
 AMX_K = 32
 #: the block's float32 scratch (rows x (5 d + hidden) x 4 bytes) up to which it is used. Measured against the
-#: oneDNN path (6 blocks, 1 and 2 threads): d = 512 faster up to 512 rows (1.2-2x; 9.4 MB), slower at 2048 (38 MB);
-#: d = 128 faster or even up to 2048 rows (9.4 MB)
+#: oneDNN path (6 paper-size bf16 blocks, 1 and 2 threads): faster up to 512 rows (1.2-2x; 9.4 MB), 2-3x slower
+#: at 2048 (38 MB)
 MAX_SCRATCH_BYTES = 16 << 20
+#: float32 rows up to which the block is used: beyond, oneDNN's register-blocked GEMM outruns the 8-row panels
+#: (the paper-size sampler on 2 threads: batch 1 1.8x faster, batch 16 1.04x, batch 32 0.95x, batch 64 0.93x)
+FLOAT32_MAX_ROWS = 128
 _BASE_FLAGS = ("-mavx512f", "-mfma", "-fno-math-errno", "-fopenmp")
 _AMX_CPU = ("amx_tile", "amx_bf16", "avx512_bf16", "avx512bw", "avx512vl")
 _AMX_FLAGS = ("-mavx512bw", "-mavx512vl", "-mavx512bf16", "-mamx-tile", "-mamx-bf16")
@@ -114,8 +117,8 @@ def scratch_bytes(rows: int, dim: int, hidden: int) -> int:
 
 def use_for(x: Tensor, hidden: int) -> bool:
     """True where :func:`encoder_block` is the faster path for rows ``x`` ``[R, d]`` of a block with MLP width
-    ``hidden``: float32 (or bf16 where :func:`bf16_available`) on the CPU, scratch within
-    :data:`MAX_SCRATCH_BYTES`, not inside :func:`disabled`."""
+    ``hidden``: float32 (at most :data:`FLOAT32_MAX_ROWS` rows) or bf16 (where :func:`bf16_available`) on the CPU,
+    scratch within :data:`MAX_SCRATCH_BYTES`, not inside :func:`disabled`."""
     if (
         not _enabled
         or x.device.type != "cpu"
@@ -123,7 +126,7 @@ def use_for(x: Tensor, hidden: int) -> bool:
     ):
         return False
     if x.dtype == torch.float32:
-        return available()
+        return x.shape[0] <= FLOAT32_MAX_ROWS and available()
     return x.dtype == torch.bfloat16 and bf16_available()
 
 
