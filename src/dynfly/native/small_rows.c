@@ -19,6 +19,8 @@
 #include <omp.h>
 #include <stdint.h>
 #include <stdlib.h>
+#include <sys/syscall.h>
+#include <unistd.h>
 
 #define PANEL 32
 #define ROWS 8
@@ -264,8 +266,6 @@ static void attention(const float *qkv, float *out, int M, int tokens, int d, in
  * zero-padded like the columns): each 16-column group's tiles follow each other 1 KiB apart, so a panel of 32
  * columns streams two sequential runs. Activations stay float32 between the products; each product multiplies
  * them rounded to bf16 (nearest even) into float32 tile accumulators. */
-#include <sys/syscall.h>
-#include <unistd.h>
 #define ARCH_REQ_XCOMP_PERM 0x1023
 #define XFEATURE_XTILEDATA 18
 #define TILE_ROWS 16
