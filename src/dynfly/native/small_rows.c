@@ -56,14 +56,6 @@ typedef struct {
 enum epilogue { PLAIN = 0, GELU = 1, RESIDUAL = 2 };
 
 /* ---------------------------------------------------------------------------------------------- vector math */
-static inline float bf16_to_float(uint16_t h) {
-    union {
-        uint32_t u;
-        float f;
-    } v = {(uint32_t)h << 16};
-    return v.f;
-}
-
 static inline __mmask16 first(int n) { return n >= 16 ? (__mmask16)0xFFFF : (__mmask16)((1u << n) - 1); }
 
 /* e^x, |relative error| < 2e-7 on [-87, 88]: 2^n 2^f with f in [-1/2, 1/2], 2^f by its degree-6 Taylor series */
@@ -365,7 +357,11 @@ int dynfly_encoder_block_bf16(const dynfly_block *blk, const uint16_t *x, uint16
     float *xf = scratch, *h = xf + (int64_t)M * d, *qkv = h + (int64_t)M * d, *a = qkv + (int64_t)M * 3 * d;
     float *o = a + (int64_t)M * d, *f = o + (int64_t)M * d, *scores = f + (int64_t)M * hidden;
     uint16_t *xb = (uint16_t *)(scores + score_room);
-    for (int64_t i = 0; i < (int64_t)M * d; i++) xf[i] = bf16_to_float(x[i]);
+    for (int64_t i = 0; i < (int64_t)M * d; i += 16) {
+        const __mmask16 m = first((int)((int64_t)M * d - i > 16 ? 16 : (int64_t)M * d - i));
+        const __m512i wide = _mm512_cvtepu16_epi32(_mm256_maskz_loadu_epi16(m, x + i));
+        _mm512_mask_storeu_ps(xf + i, m, _mm512_castsi512_ps(_mm512_slli_epi32(wide, 16)));
+    }
     normalise_rows(xf, h, M, d, blk->eps1);
     amx_linear(&blk->qkv, h, xb, 0, qkv, M, PLAIN, threads);
     attention(qkv, a, M, tokens, d, blk->heads, scores);
@@ -374,9 +370,8 @@ int dynfly_encoder_block_bf16(const dynfly_block *blk, const uint16_t *x, uint16
     amx_linear(&blk->fc1, h, xb, 0, f, M, GELU, threads);
     amx_linear(&blk->fc2, f, xb, o, o, M, RESIDUAL, threads);
     for (int64_t i = 0; i < (int64_t)M * d; i += 16) {
-        const int64_t left = (int64_t)M * d - i;
-        const __m256i v = (__m256i)_mm512_cvtneps_pbh(_mm512_maskz_loadu_ps(first(left > 16 ? 16 : (int)left), o + i));
-        _mm256_mask_storeu_epi16(out + i, first(left > 16 ? 16 : (int)left), v);
+        const __mmask16 m = first((int)((int64_t)M * d - i > 16 ? 16 : (int64_t)M * d - i));
+        _mm256_mask_storeu_epi16(out + i, m, (__m256i)_mm512_cvtneps_pbh(_mm512_maskz_loadu_ps(m, o + i)));
     }
     free(scratch);
     return 0;
