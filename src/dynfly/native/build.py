@@ -95,6 +95,7 @@ def _compile(code: bytes, command: list[str], target: Path) -> None:
 
 
 def _unavailable(source: str, reason: str) -> None:
+    if _reasons.get(source) != reason:  # a fallback build that fails the same way says nothing new
+        log.info("native %s not used: %s", source, reason)
     _reasons[source] = reason
-    log.info("native %s not used: %s", source, reason)
     return None
