@@ -67,7 +67,11 @@ def test_a_compiler_without_the_amx_flags_still_gives_the_float32_kernels(fresh,
 
     monkeypatch.setattr(small_rows, "_amx_cpu", lambda: True)
     monkeypatch.setattr(small_rows, "_AMX_FLAGS", ("-mno-such-amx-flag",))
-    lib = small_rows._library()
-    assert lib is not None and hasattr(lib, "dynfly_encoder_block_f32")
-    assert not hasattr(lib, "dynfly_encoder_block_bf16")
-    assert build.unavailable_reason(SOURCE) is None  # the fallback loaded
+    small_rows._library.cache_clear()
+    try:
+        lib = small_rows._library()
+        assert lib is not None and hasattr(lib, "dynfly_encoder_block_f32")
+        assert not hasattr(lib, "dynfly_encoder_block_bf16")
+        assert build.unavailable_reason(SOURCE) is None  # the fallback loaded
+    finally:
+        small_rows._library.cache_clear()  # later tests load the machine's own build again

@@ -4,8 +4,9 @@ CPU rows: batch-1 latency against ``max(weight bytes / copy bandwidth, GEMM time
 (target ratio >= 0.67, i.e. within 1.5x of the floor) and large-batch throughput against the measured GEMM rate
 at the same shapes (target >= 0.7); fp32 always, bf16 where the CPU multiplies bf16 natively, torch.compile with
 ``--compile``. At batch 1 the encoder blocks run as fused native calls (:mod:`dynfly.native.small_rows`) where the
-kernels are available; a row beside each dtype compares them with the same sampler on oneDNN's products. CUDA rows (where a device is present): batch-1 latency with and without the CUDA graph and bf16
-large-batch throughput, against the issue's absolute targets (3 ms, 50k trajectories/s).
+kernels are available; a row beside each dtype compares them with the same sampler on oneDNN's products. CUDA rows
+(where a device is present): batch-1 latency with and without the CUDA graph and bf16 large-batch throughput,
+against the issue's absolute targets (3 ms, 50k trajectories/s).
 """
 
 from __future__ import annotations

@@ -2,9 +2,9 @@
 
 At batch 1 the sampler runs 8 control-point tokens through each block; there a block is bound by streaming its
 weights and by the per-call overhead of the small operations between the products; up to batch 16 in float32 and
-64 in bf16 (at the paper's size) the fused block still beats PyTorch's ops on oneDNN products (:func:`use_for`). One call of
-:func:`encoder_block` runs a whole block on weights packed once (:class:`EncoderBlockWeights`): layer-norm affines
-folded into the following layer, attention and GELU in registers, the residual stream in float32.
+64 in bf16 (at the paper's size) the fused block still beats PyTorch's ops on oneDNN products (:func:`use_for`).
+One call of :func:`encoder_block` runs a whole block on weights packed once (:class:`EncoderBlockWeights`):
+layer-norm affines folded into the following layer, attention and GELU in registers, the residual stream in float32.
 
 - float32: the products read float32 column panels front to back with FMA;
 - bfloat16 (where the CPU has AMX-BF16): bf16 weights as AMX tiles, activations rounded to bf16 for each product,
@@ -71,11 +71,13 @@ def _amx_cpu() -> bool:
     return all(flag in cpu_flags() for flag in _AMX_CPU)
 
 
+@functools.cache
 def _library() -> ctypes.CDLL | None:
+    """The loaded library with its functions typed, once per process (``use_for`` asks on every block call)."""
     lib = load(SOURCE, ("avx512f",), _BASE_FLAGS + _AMX_FLAGS) if _amx_cpu() else None
     if lib is None:  # no AMX, or a compiler that does not know its flags: the float32 kernels alone
         lib = load(SOURCE, ("avx512f",), _BASE_FLAGS)
-    if lib is not None and not getattr(lib, "_typed", False):
+    if lib is not None:
         block_args = [ctypes.POINTER(_Block)] + [ctypes.c_void_p] * 2 + [ctypes.c_int] * 3
         lib.dynfly_linear_f32.argtypes = (
             [ctypes.POINTER(_Panels)] + [ctypes.c_void_p] * 3 + [ctypes.c_int] * 3
@@ -87,7 +89,6 @@ def _library() -> ctypes.CDLL | None:
             lib.dynfly_encoder_block_bf16.argtypes = block_args
             lib.dynfly_encoder_block_bf16.restype = ctypes.c_int
             lib.dynfly_amx_ready.restype = ctypes.c_int
-        lib._typed = True
     return lib
 
 
