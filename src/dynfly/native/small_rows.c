@@ -252,6 +252,37 @@ static void attention(const float *qkv, float *out, int M, int tokens, int d, in
     }
 }
 
+/* ------------------------------------------------------------------------------------------------- block */
+/* One product of the block: y = epilogue(x W^T + b); `xb` is scratch for the bf16 path's rounded rows. */
+typedef void (*product)(const dynfly_panels *layer, const float *x, uint16_t *xb, const float *res, float *y, int M,
+                        enum epilogue epi, int threads);
+
+static void float32_product(const dynfly_panels *layer, const float *x, uint16_t *xb, const float *res, float *y,
+                            int M, enum epilogue epi, int threads) {
+    (void)xb;
+    linear(layer, x, res, y, M, epi, threads);
+}
+
+/* floats of scratch block_rows needs */
+static int64_t block_scratch(int M, int d, int hidden, int tokens) {
+    return (int64_t)M * (5 * d + hidden) + ((tokens + 15) / 16) * 16;
+}
+
+/* out [M, d] (not x) = the block on float32 rows x [M, d], its products by `run` on `threads` threads */
+static void block_rows(const dynfly_block *blk, const float *x, float *out, int M, int tokens, int threads,
+                       product run, float *scratch, uint16_t *xb) {
+    const int d = blk->dim, hidden = blk->fc1.out;
+    float *h = scratch, *qkv = h + (int64_t)M * d, *a = qkv + (int64_t)M * 3 * d, *f = a + (int64_t)M * d;
+    float *scores = f + (int64_t)M * hidden;
+    normalise_rows(x, h, M, d, blk->eps1);
+    run(&blk->qkv, h, xb, 0, qkv, M, PLAIN, threads);
+    attention(qkv, a, M, tokens, d, blk->heads, scores);
+    run(&blk->proj, a, xb, x, out, M, RESIDUAL, threads);
+    normalise_rows(out, h, M, d, blk->eps2);
+    run(&blk->fc1, h, xb, 0, f, M, GELU, threads);
+    run(&blk->fc2, f, xb, out, out, M, RESIDUAL, threads);
+}
+
 #ifdef __AMX_BF16__
 /* ------------------------------------------------------------------------------------------ bf16 on AMX */
 /* bf16 weights as AMX B tiles, [2 ceil(N / 32)][K32 / 32][16 k-pairs][16 columns][2] (K32: K rounded up to 32,
@@ -350,25 +381,17 @@ int dynfly_amx_ready(void) { return syscall(SYS_arch_prctl, ARCH_REQ_XCOMP_PERM,
 int dynfly_encoder_block_bf16(const dynfly_block *blk, const uint16_t *x, uint16_t *out, int M, int tokens,
                               int threads) {
     const int d = blk->dim, hidden = blk->fc1.out, widest = pad32(hidden > d ? hidden : d);
-    const int64_t score_room = ((tokens + 15) / 16) * 16;
-    float *scratch = malloc(sizeof(float) * ((int64_t)M * (7 * d + hidden) + score_room) +
-                            sizeof(uint16_t) * (int64_t)M * widest);
+    const int64_t rows = block_scratch(M, d, hidden, tokens);
+    float *scratch = malloc(sizeof(float) * (2 * (int64_t)M * d + rows) + sizeof(uint16_t) * (int64_t)M * widest);
     if (!scratch) return -1;
-    float *xf = scratch, *h = xf + (int64_t)M * d, *qkv = h + (int64_t)M * d, *a = qkv + (int64_t)M * 3 * d;
-    float *o = a + (int64_t)M * d, *f = o + (int64_t)M * d, *scores = f + (int64_t)M * hidden;
-    uint16_t *xb = (uint16_t *)(scores + score_room);
+    float *xf = scratch, *o = xf + (int64_t)M * d, *block = o + (int64_t)M * d;
+    uint16_t *xb = (uint16_t *)(block + rows);
     for (int64_t i = 0; i < (int64_t)M * d; i += 16) {
         const __mmask16 m = first((int)((int64_t)M * d - i > 16 ? 16 : (int64_t)M * d - i));
         const __m512i wide = _mm512_cvtepu16_epi32(_mm256_maskz_loadu_epi16(m, x + i));
         _mm512_mask_storeu_ps(xf + i, m, _mm512_castsi512_ps(_mm512_slli_epi32(wide, 16)));
     }
-    normalise_rows(xf, h, M, d, blk->eps1);
-    amx_linear(&blk->qkv, h, xb, 0, qkv, M, PLAIN, threads);
-    attention(qkv, a, M, tokens, d, blk->heads, scores);
-    amx_linear(&blk->proj, a, xb, xf, o, M, RESIDUAL, threads);
-    normalise_rows(o, h, M, d, blk->eps2);
-    amx_linear(&blk->fc1, h, xb, 0, f, M, GELU, threads);
-    amx_linear(&blk->fc2, f, xb, o, o, M, RESIDUAL, threads);
+    block_rows(blk, xf, o, M, tokens, threads, amx_linear, block, xb);
     for (int64_t i = 0; i < (int64_t)M * d; i += 16) {
         const __mmask16 m = first((int)((int64_t)M * d - i > 16 ? 16 : (int64_t)M * d - i));
         _mm256_mask_storeu_epi16(out + i, m, (__m256i)_mm512_cvtneps_pbh(_mm512_maskz_loadu_ps(m, o + i)));
@@ -389,19 +412,9 @@ void dynfly_linear_f32(const dynfly_panels *layer, const float *x, const float *
 /* out [M, d] = the block applied to rows x [M, d] (`tokens` rows per sample, sample-major), its products on
  * `threads` threads. Returns 0, or -1 where scratch memory could not be allocated (out untouched). */
 int dynfly_encoder_block_f32(const dynfly_block *blk, const float *x, float *out, int M, int tokens, int threads) {
-    const int d = blk->dim, hidden = blk->fc1.out;
-    const int64_t score_room = ((tokens + 15) / 16) * 16;
-    float *scratch = malloc(sizeof(float) * ((int64_t)M * (5 * d + hidden) + score_room));
+    float *scratch = malloc(sizeof(float) * block_scratch(M, blk->dim, blk->fc1.out, tokens));
     if (!scratch) return -1;
-    float *h = scratch, *qkv = h + (int64_t)M * d, *a = qkv + (int64_t)M * 3 * d, *f = a + (int64_t)M * d;
-    float *scores = f + (int64_t)M * hidden;
-    normalise_rows(x, h, M, d, blk->eps1);
-    linear(&blk->qkv, h, 0, qkv, M, PLAIN, threads);
-    attention(qkv, a, M, tokens, d, blk->heads, scores);
-    linear(&blk->proj, a, x, out, M, RESIDUAL, threads);
-    normalise_rows(out, h, M, d, blk->eps2);
-    linear(&blk->fc1, h, 0, f, M, GELU, threads);
-    linear(&blk->fc2, f, out, out, M, RESIDUAL, threads);
+    block_rows(blk, x, out, M, tokens, threads, float32_product, scratch, 0);
     free(scratch);
     return 0;
 }
