@@ -81,6 +81,29 @@ def test_packed_block_equals_the_plain_block(dtype: torch.dtype, atol: float, na
 
 
 @needs_onednn
+@pytest.mark.skipif(not small_rows.attention_available(), reason=f"native attention: {small_rows.status()}")
+def test_large_bf16_batches_run_onednn_products_around_the_native_attention(monkeypatch) -> None:
+    """Beyond the fused block's scratch cap a bf16 block multiplies on oneDNN and attends natively."""
+    block = PreNormEncoderBlock(D, HEADS)
+    block.load_state_dict(_torch_layer().state_dict())
+    block = block.to(torch.bfloat16).eval()
+    x = torch.randn(BATCH * TOKENS, D).bfloat16()
+    calls = []
+    attention = small_rows.attention
+    monkeypatch.setattr(small_rows, "MAX_SCRATCH_BYTES", 0)
+    monkeypatch.setattr(small_rows, "attention", lambda *args: calls.append(args[1:]) or attention(*args))
+    with torch.no_grad():
+        plain = block(x, TOKENS)
+        block.pack(rows_hint=TOKENS)
+        packed = block(x, TOKENS)
+        with small_rows.disabled():
+            sdpa = block(x, TOKENS)
+    assert calls == [(TOKENS, HEADS)] and block._native is None
+    torch.testing.assert_close(packed.float(), plain.float(), atol=0.1, rtol=0)
+    torch.testing.assert_close(packed.float(), sdpa.float(), atol=0.1, rtol=0)
+
+
+@needs_onednn
 def test_packs_are_dropped_by_copies_and_moves_and_skipped_while_tracing() -> None:
     block = PreNormEncoderBlock(D, HEADS).eval()
     block.pack(rows_hint=TOKENS)

@@ -180,10 +180,49 @@ def test_use_for_follows_the_measured_crossovers() -> None:
     assert small_rows.use_for(torch.zeros(cap, 512), 2048)
     assert not small_rows.use_for(torch.zeros(cap + 1, 512), 2048)
     assert small_rows.scratch_bytes(512, 512, 2048) == 512 * (5 * 512 + 2048) * 4
+    # float32 qkv, residual and input rows; bf16 product inputs padded to 32 columns
+    assert small_rows.scratch_bytes(4, 40, 100, torch.bfloat16) == 4 * (4 * 5 * 40 + 2 * (64 + 128))
     if small_rows.bf16_available():
-        assert small_rows.use_for(torch.zeros(512, 512, dtype=torch.bfloat16), 2048)  # 9.4 MB
-        assert not small_rows.use_for(torch.zeros(2048, 512, dtype=torch.bfloat16), 2048)  # 38 MB
+        assert small_rows.use_for(torch.zeros(512, 512, dtype=torch.bfloat16), 2048)  # 7.9 MB
+        assert not small_rows.use_for(torch.zeros(1024, 512, dtype=torch.bfloat16), 2048)  # 15.7 MB
     assert not small_rows.use_for(torch.zeros(8, 512, dtype=torch.float64), 2048)
     with small_rows.disabled():
         assert not small_rows.use_for(torch.zeros(8, 512), 2048)
     assert small_rows.use_for(torch.zeros(8, 512), 2048)
+
+
+needs_attention = pytest.mark.skipif(
+    not small_rows.attention_available(), reason=f"native bf16 attention: {small_rows.status()}"
+)
+
+
+@needs_attention
+@pytest.mark.parametrize(
+    ("dim", "heads", "tokens", "batch"), [(512, 8, 8, 64), (36, 3, 5, 3), (40, 2, 17, 2)]
+)
+def test_bf16_attention_is_closer_to_float64_than_pytorchs_bf16_sdpa(dim, heads, tokens, batch) -> None:
+    """Per sample and head, softmax(q k^T / sqrt(d_h)) v, computed in float32 from the bf16 rows and rounded once."""
+    torch.manual_seed(0)
+    qkv = (torch.randn(batch * tokens, 3 * dim) * 2).bfloat16()
+
+    def sdpa(rows: torch.Tensor) -> torch.Tensor:
+        q, k, v = rows.view(batch, tokens, 3, heads, dim // heads).permute(2, 0, 3, 1, 4)
+        return F.scaled_dot_product_attention(q, k, v).transpose(1, 2).reshape(batch * tokens, dim)
+
+    exact = sdpa(qkv.double())
+    got = small_rows.attention(qkv, tokens, heads)
+    assert got.dtype == torch.bfloat16 and got.shape == (batch * tokens, dim)
+    native_error = (got.double() - exact).abs().max()
+    assert native_error <= (sdpa(qkv).double() - exact).abs().max()
+    # one rounding to bf16 of the float32 result: within half a bf16 ulp (2^-8 relative) plus float32 noise
+    assert ((got.double() - exact).abs() <= exact.abs() * 2.0**-8 + 1e-6).all()
+
+
+@needs_attention
+def test_bf16_attention_rejects_rows_that_are_not_whole_samples_and_heads() -> None:
+    with pytest.raises(ValueError, match=r"rows \[B \* 8, 3 d\]"):
+        small_rows.attention(torch.zeros(12, 96, dtype=torch.bfloat16), 8, 4)
+    with pytest.raises(ValueError, match=r"d % 5 == 0"):
+        small_rows.attention(torch.zeros(8, 96, dtype=torch.bfloat16), 8, 5)
+    with pytest.raises(ValueError, match=r"torch\.float32"):
+        small_rows.attention(torch.zeros(8, 96), 8, 4)

@@ -215,9 +215,16 @@ class PreNormEncoderBlock(nn.Module):
         if packed and small_rows.use_for(x, self.fc1.out_features):
             return small_rows.encoder_block(x, tokens, self._native_weights())
         qkv = packed["qkv"](self.norm1(x)) if packed else self.qkv(self.norm1(x))
-        q, k, v = qkv.view(rows // tokens, tokens, 3, self.heads, dim // self.heads).permute(2, 0, 3, 1, 4)
-        p_attn = self.dropout if self.training else 0.0
-        attn = F.scaled_dot_product_attention(q, k, v, dropout_p=p_attn).transpose(1, 2).reshape(rows, dim)
+        if packed and small_rows.use_attention_for(qkv):
+            attn = small_rows.attention(qkv, tokens, self.heads)
+        else:
+            q, k, v = qkv.view(rows // tokens, tokens, 3, self.heads, dim // self.heads).permute(
+                2, 0, 3, 1, 4
+            )
+            p_attn = self.dropout if self.training else 0.0
+            attn = (
+                F.scaled_dot_product_attention(q, k, v, dropout_p=p_attn).transpose(1, 2).reshape(rows, dim)
+            )
         if packed:
             x = packed["proj"].add(attn, x)
             return packed["fc2"].add(packed["fc1"](self.norm2(x), "gelu"), x)

@@ -11,7 +11,8 @@
  * held in 16 zmm accumulators. The layer norms' affine parameters are folded into the following layer's weights
  * by the caller, so the norms here only centre and scale. GELU is the erf form, with erf by Abramowitz & Stegun
  * 7.1.26 (absolute error < 1.5e-7, the approximation PyTorch's vectorised CPU erf uses).
- * bf16 blocks (compiled where the CPU has AMX-BF16) run the products on AMX tiles; see the bf16 section.
+ * bf16 blocks (compiled where the CPU has AMX-BF16) run the products on AMX tiles; see the bf16 section, which
+ * also holds the attention that larger bf16 batches run between oneDNN's products.
  * Needs AVX-512F; the Python loader (small_rows.py) compiles this file only where the CPU has it.
  */
 #include <immintrin.h>
@@ -56,7 +57,9 @@ typedef struct {
 enum epilogue { PLAIN = 0, GELU = 1, RESIDUAL = 2 };
 
 /* ---------------------------------------------------------------------------------------------- vector math */
-static inline __mmask16 first(int n) { return n >= 16 ? (__mmask16)0xFFFF : (__mmask16)((1u << n) - 1); }
+static inline __mmask16 first(int n) {
+    return n >= 16 ? (__mmask16)0xFFFF : n > 0 ? (__mmask16)((1u << n) - 1) : 0;
+}
 
 /* e^x, |relative error| < 2e-7 on [-87, 88]: 2^n 2^f with f in [-1/2, 1/2], 2^f by its degree-6 Taylor series */
 static inline __m512 exp16(__m512 x) {
@@ -102,10 +105,39 @@ static inline float dot(const float *a, const float *b, int n) {
     return _mm512_reduce_add_ps(acc);
 }
 
+/* ----------------------------------------------------------------------------------------------- operands */
+static inline int pad32(int n) { return (n + 31) / 32 * 32; }
+
+/* Rows a step writes: float32 [M, width], or bf16 [M, pad32(width)] (the AMX block's product inputs, written
+ * directly by the step before the product; columns width .. pad32(width) stay zero) */
+typedef struct {
+    void *rows;
+    int bf16;
+} operand;
+
+static inline operand float_rows(float *rows) { return (operand){rows, 0}; }
+
+/* where row `row`, column `col` of `o` (of `width` columns) lies */
+static inline void *operand_at(operand o, int width, int64_t row, int col) {
+    return o.bf16 ? (void *)((uint16_t *)o.rows + row * pad32(width) + col)
+                  : (void *)((float *)o.rows + row * width + col);
+}
+
+/* v's lanes `m` to at[0 .. 16), float32 or rounded to bf16 (nearest even) */
+static inline void store16(void *at, int bf16, __m512 v, __mmask16 m) {
+#ifdef __AVX512BF16__
+    if (bf16) {
+        _mm256_mask_storeu_epi16(at, m, (__m256i)_mm512_cvtneps_pbh(v));
+        return;
+    }
+#endif
+    _mm512_mask_storeu_ps(at, m, v);
+}
+
 /* ------------------------------------------------------------------------------------------------- linear */
-/* Stores one row's 32 panel columns (masks m0, m1: the real ones) after the epilogue. */
-static inline void finish_row(__m512 lo, __m512 hi, const float *res, float *y, __mmask16 m0, __mmask16 m1,
-                              enum epilogue epi) {
+/* Stores one row's 32 panel columns (masks m0, m1: the real ones) after the epilogue, at y (float32 or bf16). */
+static inline void finish_row(__m512 lo, __m512 hi, const float *res, void *y, int y_bf16, __mmask16 m0,
+                              __mmask16 m1, enum epilogue epi) {
     if (epi == GELU) {
         lo = gelu16(lo);
         hi = gelu16(hi);
@@ -113,8 +145,8 @@ static inline void finish_row(__m512 lo, __m512 hi, const float *res, float *y, 
         lo = _mm512_add_ps(lo, _mm512_maskz_loadu_ps(m0, res));
         hi = _mm512_add_ps(hi, _mm512_maskz_loadu_ps(m1, res + 16));
     }
-    _mm512_mask_storeu_ps(y, m0, lo);
-    _mm512_mask_storeu_ps(y + 16, m1, hi);
+    store16(y, y_bf16, lo, m0);
+    store16(y_bf16 ? (void *)((uint16_t *)y + 16) : (void *)((float *)y + 16), y_bf16, hi, m1);
 }
 
 /* One panel (32 columns, `cols` of them real) times `m` <= 8 rows of x [.., K]; y, res [.., N]. Always inlined
@@ -136,15 +168,17 @@ static inline __attribute__((always_inline)) void panel_rows(
         }
     }
     const __mmask16 m0 = first(cols), m1 = cols > 16 ? first(cols - 16) : 0;
-    for (int i = 0; i < m; i++) finish_row(lo[i], hi[i], res ? res + (int64_t)i * N : 0, y + (int64_t)i * N, m0, m1, epi);
+    for (int i = 0; i < m; i++)
+        finish_row(lo[i], hi[i], res ? res + (int64_t)i * N : 0, y + (int64_t)i * N, 0, m0, m1, epi);
 }
 
 /* Panels [first_panel, end_panel) of y [M, N] = epilogue(x [M, K] W^T + b); with RESIDUAL, y = res + x W^T + b
  * (res may be y itself). */
-static void linear_panels(const dynfly_panels *layer, const void *x_rows, const float *res, float *y, int M,
+static void linear_panels(const dynfly_panels *layer, const void *x_rows, const float *res, operand y_rows, int M,
                           enum epilogue epi, int first_panel, int end_panel) {
     const int K = layer->in, N = layer->out;
     const float *x = x_rows;
+    float *y = y_rows.rows;
     for (int p = first_panel; p < end_panel; p++) {
         const int cols = N - p * PANEL < PANEL ? N - p * PANEL : PANEL;
         const int64_t col = (int64_t)p * PANEL;
@@ -164,13 +198,13 @@ static void linear_panels(const dynfly_panels *layer, const void *x_rows, const 
 
 /* ------------------------------------------------------------------------------------------------ threads */
 /* A product over panels [first_panel, end_panel) of its columns; x is float32 rows or the bf16 rows of the AMX path */
-typedef void (*panel_range)(const dynfly_panels *layer, const void *x, const float *res, float *y, int M,
+typedef void (*panel_range)(const dynfly_panels *layer, const void *x, const float *res, operand y, int M,
                             enum epilogue epi, int first_panel, int end_panel);
 
 /* run(...) over all panels, split over `threads` OpenMP threads. The library is linked against libgomp.so.1, the
  * soname of the runtime PyTorch loads first, so these are torch's own intra-op threads: they neither compete
  * with torch's spinning workers nor behave differently from torch's kernels after a fork. */
-static void over_threads(panel_range run, const dynfly_panels *layer, const void *x, const float *res, float *y,
+static void over_threads(panel_range run, const dynfly_panels *layer, const void *x, const float *res, operand y,
                          int M, enum epilogue epi, int threads) {
     const int panels = (layer->out + PANEL - 1) / PANEL;
     const int parts = threads < panels ? threads : panels;
@@ -188,15 +222,14 @@ static void over_threads(panel_range run, const dynfly_panels *layer, const void
 
 static void linear(const dynfly_panels *layer, const float *x, const float *res, float *y, int M, enum epilogue epi,
                    int threads) {
-    over_threads(linear_panels, layer, x, res, y, M, epi, threads);
+    over_threads(linear_panels, layer, x, res, float_rows(y), M, epi, threads);
 }
 
 /* ------------------------------------------------------------------------------------- norm and attention */
 /* out [M, d] = (x - mean) / sqrt(var + eps) per row (biased variance, two passes as torch's layer_norm) */
-static void normalise_rows(const float *x, float *out, int M, int d, float eps) {
+static void normalise_rows(const float *x, operand out, int M, int d, float eps) {
     for (int r = 0; r < M; r++) {
         const float *xr = x + (int64_t)r * d;
-        float *o = out + (int64_t)r * d;
         __m512 sum = _mm512_setzero_ps();
         for (int i = 0; i < d; i += 16) sum = _mm512_add_ps(sum, _mm512_maskz_loadu_ps(first(d - i), xr + i));
         const __m512 mean = _mm512_set1_ps(_mm512_reduce_add_ps(sum) / d);
@@ -209,18 +242,20 @@ static void normalise_rows(const float *x, float *out, int M, int d, float eps) 
         const __m512 scale = _mm512_set1_ps(1.0f / sqrtf(_mm512_reduce_add_ps(sq) / d + eps));
         for (int i = 0; i < d; i += 16) {
             const __mmask16 m = first(d - i);
-            _mm512_mask_storeu_ps(o + i, m, _mm512_mul_ps(_mm512_sub_ps(_mm512_maskz_loadu_ps(m, xr + i), mean),
-                                                          scale));
+            store16(operand_at(out, d, r, i), out.bf16,
+                    _mm512_mul_ps(_mm512_sub_ps(_mm512_maskz_loadu_ps(m, xr + i), mean), scale), m);
         }
     }
 }
 
-/* Softmax attention of each sample's `tokens` rows over themselves, per head. qkv [M, 3 d] (q | k | v, heads
- * side by side in each), out [M, d]; `scores` has room for `tokens` floats (rounded up to 16). */
-static void attention(const float *qkv, float *out, int M, int tokens, int d, int heads, float *scores) {
+/* Softmax attention of each sample's `tokens` rows over themselves, per head, for samples [first_sample,
+ * end_sample). qkv [M, 3 d] (q | k | v, heads side by side in each), out [M, d]; `scores` has room for `tokens`
+ * floats (rounded up to 16). */
+static void attention(const float *qkv, operand out, int first_sample, int end_sample, int tokens, int d, int heads,
+                      float *scores) {
     const int dh = d / heads;
     const float scale = 1.0f / sqrtf((float)dh);
-    for (int s = 0; s < M / tokens; s++) {
+    for (int s = first_sample; s < end_sample; s++) {
         const float *base = qkv + (int64_t)s * tokens * 3 * d;
         for (int h = 0; h < heads; h++) {
             for (int i = 0; i < tokens; i++) {
@@ -237,7 +272,7 @@ static void attention(const float *qkv, float *out, int M, int tokens, int d, in
                     _mm512_mask_storeu_ps(scores + j, m, e);
                     total += _mm512_mask_reduce_add_ps(m, e);
                 }
-                float *o = out + ((int64_t)s * tokens + i) * d + h * dh;
+                const int64_t row = (int64_t)s * tokens + i;
                 for (int c = 0; c < dh; c += 16) {
                     const __mmask16 m = first(dh - c);
                     __m512 acc = _mm512_setzero_ps();
@@ -245,7 +280,8 @@ static void attention(const float *qkv, float *out, int M, int tokens, int d, in
                         acc = _mm512_fmadd_ps(_mm512_set1_ps(scores[j]),
                                               _mm512_maskz_loadu_ps(m, base + (int64_t)j * 3 * d + 2 * d + h * dh + c),
                                               acc);
-                    _mm512_mask_storeu_ps(o + c, m, _mm512_mul_ps(acc, _mm512_set1_ps(1.0f / total)));
+                    const __m512 weighted = _mm512_mul_ps(acc, _mm512_set1_ps(1.0f / total));
+                    store16(operand_at(out, d, row, h * dh + c), out.bf16, weighted, m);
                 }
             }
         }
@@ -253,48 +289,48 @@ static void attention(const float *qkv, float *out, int M, int tokens, int d, in
 }
 
 /* ------------------------------------------------------------------------------------------------- block */
-/* One product of the block: y = epilogue(x W^T + b); `xb` is scratch for the bf16 path's rounded rows. */
-typedef void (*product)(const dynfly_panels *layer, const float *x, uint16_t *xb, const float *res, float *y, int M,
-                        enum epilogue epi, int threads);
+/* One product of the block: y = epilogue(x W^T + b) on operand rows x (float32, or the AMX block's bf16) */
+typedef void (*product)(const dynfly_panels *layer, operand x, const float *res, operand y, int M, enum epilogue epi,
+                        int threads);
 
-static void float32_product(const dynfly_panels *layer, const float *x, uint16_t *xb, const float *res, float *y,
-                            int M, enum epilogue epi, int threads) {
-    (void)xb;
-    linear(layer, x, res, y, M, epi, threads);
+static void float32_product(const dynfly_panels *layer, operand x, const float *res, operand y, int M,
+                            enum epilogue epi, int threads) {
+    over_threads(linear_panels, layer, x.rows, res, y, M, epi, threads);
 }
 
-/* floats of scratch block_rows needs */
-static int64_t block_scratch(int M, int d, int hidden, int tokens) {
-    return (int64_t)M * (5 * d + hidden) + ((tokens + 15) / 16) * 16;
-}
+/* The block's intermediate rows: its normalised rows h, attention output a, MLP hidden rows f (the inputs of its
+ * products: float32, or bf16 in the AMX block, where a shares h's rows), and float32 qkv [M, 3 d] */
+typedef struct {
+    operand h, a, f;
+    float *qkv, *scores;
+} block_scratch;
 
 /* out [M, d] (not x) = the block on float32 rows x [M, d], its products by `run` on `threads` threads */
 static void block_rows(const dynfly_block *blk, const float *x, float *out, int M, int tokens, int threads,
-                       product run, float *scratch, uint16_t *xb) {
-    const int d = blk->dim, hidden = blk->fc1.out;
-    float *h = scratch, *qkv = h + (int64_t)M * d, *a = qkv + (int64_t)M * 3 * d, *f = a + (int64_t)M * d;
-    float *scores = f + (int64_t)M * hidden;
-    normalise_rows(x, h, M, d, blk->eps1);
-    run(&blk->qkv, h, xb, 0, qkv, M, PLAIN, threads);
-    attention(qkv, a, M, tokens, d, blk->heads, scores);
-    run(&blk->proj, a, xb, x, out, M, RESIDUAL, threads);
-    normalise_rows(out, h, M, d, blk->eps2);
-    run(&blk->fc1, h, xb, 0, f, M, GELU, threads);
-    run(&blk->fc2, f, xb, out, out, M, RESIDUAL, threads);
+                       product run, block_scratch t) {
+    const int d = blk->dim;
+    normalise_rows(x, t.h, M, d, blk->eps1);
+    run(&blk->qkv, t.h, 0, float_rows(t.qkv), M, PLAIN, threads);
+    attention(t.qkv, t.a, 0, M / tokens, tokens, d, blk->heads, t.scores);
+    run(&blk->proj, t.a, x, float_rows(out), M, RESIDUAL, threads);
+    normalise_rows(out, t.h, M, d, blk->eps2);
+    run(&blk->fc1, t.h, 0, t.f, M, GELU, threads);
+    run(&blk->fc2, t.f, out, float_rows(out), M, RESIDUAL, threads);
 }
+
+/* floats for the scores of one sample's attention */
+static int64_t scores_floats(int tokens) { return (tokens + 15) / 16 * 16; }
 
 #ifdef __AMX_BF16__
 /* ------------------------------------------------------------------------------------------ bf16 on AMX */
 /* bf16 weights as AMX B tiles, [2 ceil(N / 32)][K32 / 32][16 k-pairs][16 columns][2] (K32: K rounded up to 32,
  * zero-padded like the columns): each 16-column group's tiles follow each other 1 KiB apart, so a panel of 32
- * columns streams two sequential runs. Activations stay float32 between the products; each product multiplies
- * them rounded to bf16 (nearest even) into float32 tile accumulators. */
+ * columns streams two sequential runs. The residual stream and qkv stay float32; the rows each product multiplies
+ * are written as bf16 (nearest even) by the step before it, and multiply into float32 tile accumulators. */
 #define ARCH_REQ_XCOMP_PERM 0x1023
 #define XFEATURE_XTILEDATA 18
 #define TILE_ROWS 16
 #define TILE_BYTES 1024
-
-static inline int pad32(int n) { return (n + 31) / 32 * 32; }
 
 typedef struct {
     uint8_t palette, start_row, reserved[14];
@@ -314,7 +350,22 @@ static void configure_tiles(int m) {
     _tile_loadconfig(&cfg);
 }
 
-static void amx_panels(const dynfly_panels *layer, const void *x_rows, const float *res, float *y, int M,
+/* y = res + b over panel p's real columns, rows [0, M) (res may be y) */
+static void add_bias_panel(const dynfly_panels *layer, const float *res, float *y, int M, int p) {
+    const int N = layer->out, cols = N - p * PANEL < PANEL ? N - p * PANEL : PANEL;
+    const __mmask16 m0 = first(cols), m1 = first(cols - 16);
+    const __m512 b0 = _mm512_loadu_ps(layer->b + p * PANEL), b1 = _mm512_loadu_ps(layer->b + p * PANEL + 16);
+    for (int64_t r = 0; r < M; r++) {
+        const int64_t at = r * N + p * PANEL;
+        _mm512_mask_storeu_ps(y + at, m0, _mm512_add_ps(_mm512_maskz_loadu_ps(m0, res + at), b0));
+        _mm512_mask_storeu_ps(y + at + 16, m1, _mm512_add_ps(_mm512_maskz_loadu_ps(m1, res + at + 16), b1));
+    }
+}
+
+/* The accumulators start from the bias (a tile load with row stride 0) or, with RESIDUAL, from y = res + b;
+ * where nothing but a store follows (float32 output, a whole panel) they are stored into y directly, else
+ * through `c` and the vector epilogue. */
+static void amx_panels(const dynfly_panels *layer, const void *x_rows, const float *res, operand y, int M,
                        enum epilogue epi, int first_panel, int end_panel) {
     const int K32 = pad32(layer->in), N = layer->out, blocks = K32 / 32;
     const uint16_t *x = x_rows, *w = layer->w;
@@ -322,79 +373,132 @@ static void amx_panels(const dynfly_panels *layer, const void *x_rows, const flo
     int configured = 0;
     /* panels outer, rows inner: a panel's tiles (K32 x 32 bf16) stay in L2 while every row block passes */
     for (int p = first_panel; p < end_panel; p++) {
-        const uint16_t *w0 = w + (int64_t)2 * p * blocks * (TILE_BYTES / 2), *w1 = w0 + (int64_t)blocks * (TILE_BYTES / 2);
+        const uint16_t *w0 = w + (int64_t)2 * p * blocks * (TILE_BYTES / 2);
+        const uint16_t *w1 = w0 + (int64_t)blocks * (TILE_BYTES / 2);
         const int cols = N - p * PANEL < PANEL ? N - p * PANEL : PANEL;
-        const __mmask16 m0 = first(cols), m1 = cols > 16 ? first(cols - 16) : 0;
-        const __m512 b0 = _mm512_loadu_ps(layer->b + p * PANEL), b1 = _mm512_loadu_ps(layer->b + p * PANEL + 16);
+        const int direct = cols == PANEL && !y.bf16 && epi != GELU, residual = epi == RESIDUAL;
+        float *yf = y.rows;
+        if (residual) add_bias_panel(layer, res, yf, M, p);
         for (int r = 0; r < M; r += TILE_ROWS) {
             const int m = M - r < TILE_ROWS ? M - r : TILE_ROWS;
+            const int64_t at = (int64_t)r * N + p * PANEL;
             if (m != configured) {
                 configure_tiles(m);
                 configured = m;
             }
-            _tile_zero(0);
-            _tile_zero(1);
+            if (residual && direct) {
+                _tile_loadd(0, yf + at, N * 4);
+                _tile_loadd(1, yf + at + 16, N * 4);
+            } else if (residual) {
+                _tile_zero(0);
+                _tile_zero(1);
+            } else {
+                _tile_loadd(0, layer->b + p * PANEL, 0);
+                _tile_loadd(1, layer->b + p * PANEL + 16, 0);
+            }
             for (int kb = 0; kb < blocks; kb++) {
-                const int64_t at = (int64_t)kb * (TILE_BYTES / 2);
-                _mm_prefetch((const char *)(w0 + at) + PREFETCH_L2_BYTES, _MM_HINT_T1);
-                _mm_prefetch((const char *)(w1 + at) + PREFETCH_L2_BYTES, _MM_HINT_T1);
+                const int64_t k = (int64_t)kb * (TILE_BYTES / 2);
+                _mm_prefetch((const char *)(w0 + k) + PREFETCH_L2_BYTES, _MM_HINT_T1);
+                _mm_prefetch((const char *)(w1 + k) + PREFETCH_L2_BYTES, _MM_HINT_T1);
                 _tile_loadd(2, x + (int64_t)r * K32 + kb * 32, K32 * 2);
-                _tile_loadd(3, w0 + at, 64);
-                _tile_loadd(4, w1 + at, 64);
+                _tile_loadd(3, w0 + k, 64);
+                _tile_loadd(4, w1 + k, 64);
                 _tile_dpbf16ps(0, 2, 3);
                 _tile_dpbf16ps(1, 2, 4);
             }
+            if (direct) {
+                _tile_stored(0, yf + at, N * 4);
+                _tile_stored(1, yf + at + 16, N * 4);
+                continue;
+            }
             _tile_stored(0, c, PANEL * 4);
             _tile_stored(1, c + 16, PANEL * 4);
+            const __mmask16 m0 = first(cols), m1 = first(cols - 16);
             for (int i = 0; i < m; i++) {
-                const int64_t row = (int64_t)(r + i) * N + p * PANEL;
-                finish_row(_mm512_add_ps(_mm512_loadu_ps(c + i * PANEL), b0),
-                           _mm512_add_ps(_mm512_loadu_ps(c + i * PANEL + 16), b1), res ? res + row : 0, y + row, m0,
-                           m1, epi);
+                const int64_t row = r + i;
+                finish_row(_mm512_loadu_ps(c + i * PANEL), _mm512_loadu_ps(c + i * PANEL + 16),
+                           residual ? yf + row * N + p * PANEL : 0, operand_at(y, N, row, p * PANEL), y.bf16, m0, m1,
+                           epi);
             }
         }
     }
     _tile_release();
 }
 
-/* float32 rows [M, K] -> bf16 rows [M, pad32(K)] (nearest even, zero-padded) */
-static void round_rows(const float *x, uint16_t *xb, int M, int K) {
-    const int K32 = pad32(K);
-    for (int64_t r = 0; r < M; r++)
-        for (int i = 0; i < K32; i += 16) {
-            const __m512 v = _mm512_maskz_loadu_ps(i < K ? first(K - i) : 0, x + r * K + i);
-            _mm256_storeu_si256((__m256i *)(xb + r * K32 + i), (__m256i)_mm512_cvtneps_pbh(v));
-        }
-}
-
-static void amx_linear(const dynfly_panels *layer, const float *x, uint16_t *xb, const float *res, float *y, int M,
-                       enum epilogue epi, int threads) {
-    round_rows(x, xb, M, layer->in);
-    over_threads(amx_panels, layer, xb, res, y, M, epi, threads);
+static void amx_product(const dynfly_panels *layer, operand x, const float *res, operand y, int M,
+                        enum epilogue epi, int threads) {
+    over_threads(amx_panels, layer, x.rows, res, y, M, epi, threads);
 }
 
 /* 1 where this process may use AMX tiles (asked of the kernel once), else 0 */
 int dynfly_amx_ready(void) { return syscall(SYS_arch_prctl, ARCH_REQ_XCOMP_PERM, XFEATURE_XTILEDATA) == 0; }
 
+/* bf16 values -> float32 (exact) */
+static void widen_bf16(const uint16_t *x, float *out, int64_t n) {
+    for (int64_t i = 0; i < n; i += 16) {
+        const __mmask16 m = first((int)(n - i > 16 ? 16 : n - i));
+        const __m512i wide = _mm512_cvtepu16_epi32(_mm256_maskz_loadu_epi16(m, x + i));
+        _mm512_mask_storeu_ps(out + i, m, _mm512_castsi512_ps(_mm512_slli_epi32(wide, 16)));
+    }
+}
+
+/* float32 values -> bf16 (nearest even) */
+static void round_bf16(const float *x, uint16_t *out, int64_t n) {
+    for (int64_t i = 0; i < n; i += 16) {
+        const __mmask16 m = first((int)(n - i > 16 ? 16 : n - i));
+        _mm256_mask_storeu_epi16(out + i, m, (__m256i)_mm512_cvtneps_pbh(_mm512_maskz_loadu_ps(m, x + i)));
+    }
+}
+
+/* zeroes columns width .. pad32(width) of bf16 operand rows [M, pad32(width)] (the tiles multiply them) */
+static void zero_padding(uint16_t *rows, int M, int width) {
+    const int padded = pad32(width);
+    if (padded == width) return;
+    for (int64_t r = 0; r < M; r++)
+        for (int i = width; i < padded; i++) rows[r * padded + i] = 0;
+}
+
 /* The block on bf16 rows x -> out [M, d] with bf16 AMX weights (dynfly_amx_ready() first); the residual stream,
  * norms, attention and GELU in float32. Returns 0, or -1 where scratch memory could not be allocated. */
 int dynfly_encoder_block_bf16(const dynfly_block *blk, const uint16_t *x, uint16_t *out, int M, int tokens,
                               int threads) {
-    const int d = blk->dim, hidden = blk->fc1.out, widest = pad32(hidden > d ? hidden : d);
-    const int64_t rows = block_scratch(M, d, hidden, tokens);
-    float *scratch = malloc(sizeof(float) * (2 * (int64_t)M * d + rows) + sizeof(uint16_t) * (int64_t)M * widest);
+    const int d = blk->dim, hidden = blk->fc1.out;
+    const int64_t floats = (int64_t)M * 5 * d + scores_floats(tokens), halves = (int64_t)M * (pad32(d) + pad32(hidden));
+    float *scratch = malloc(sizeof(float) * floats + sizeof(uint16_t) * halves);
     if (!scratch) return -1;
-    float *xf = scratch, *o = xf + (int64_t)M * d, *block = o + (int64_t)M * d;
-    uint16_t *xb = (uint16_t *)(block + rows);
-    for (int64_t i = 0; i < (int64_t)M * d; i += 16) {
-        const __mmask16 m = first((int)((int64_t)M * d - i > 16 ? 16 : (int64_t)M * d - i));
-        const __m512i wide = _mm512_cvtepu16_epi32(_mm256_maskz_loadu_epi16(m, x + i));
-        _mm512_mask_storeu_ps(xf + i, m, _mm512_castsi512_ps(_mm512_slli_epi32(wide, 16)));
-    }
-    block_rows(blk, xf, o, M, tokens, threads, amx_linear, block, xb);
-    for (int64_t i = 0; i < (int64_t)M * d; i += 16) {
-        const __mmask16 m = first((int)((int64_t)M * d - i > 16 ? 16 : (int64_t)M * d - i));
-        _mm256_mask_storeu_epi16(out + i, m, (__m256i)_mm512_cvtneps_pbh(_mm512_maskz_loadu_ps(m, o + i)));
+    float *xf = scratch, *o = xf + (int64_t)M * d, *qkv = o + (int64_t)M * d, *scores = qkv + (int64_t)M * 3 * d;
+    uint16_t *h = (uint16_t *)(scores + scores_floats(tokens)), *f = h + (int64_t)M * pad32(d);
+    zero_padding(h, M, d);
+    zero_padding(f, M, hidden);
+    const block_scratch t = {{h, 1}, {h, 1}, {f, 1}, qkv, scores};
+    widen_bf16(x, xf, (int64_t)M * d);
+    block_rows(blk, xf, o, M, tokens, threads, amx_product, t);
+    round_bf16(o, out, (int64_t)M * d);
+    free(scratch);
+    return 0;
+}
+
+/* ------------------------------------------------------------------------ bf16 between oneDNN products */
+/* Beyond the rows where the block above wins, a bf16 block runs its products on oneDNN; its attention, which
+ * PyTorch's bf16 SDPA is slow at for a few tokens per sample, runs here in float32, split over samples. */
+
+/* out [M, d] = attention (as in the block) of bf16 rows qkv [M, 3 d], `tokens` rows per sample; each sample
+ * widened to float32 and its output rounded to bf16 once. Returns 0, or -1 without scratch memory. */
+int dynfly_attention_bf16(const uint16_t *qkv, uint16_t *out, int M, int tokens, int d, int heads, int threads) {
+    const int samples = M / tokens;
+    const int64_t per_thread = (int64_t)tokens * 4 * d + scores_floats(tokens);
+    const int parts = threads < samples ? threads : samples > 0 ? samples : 1;
+    float *scratch = malloc(sizeof(float) * per_thread * parts);
+    if (!scratch) return -1;
+#pragma omp parallel num_threads(parts)
+    {
+        const int part = omp_get_thread_num(), count = omp_get_num_threads();
+        float *q = scratch + per_thread * part, *o = q + (int64_t)tokens * 3 * d, *scores = o + (int64_t)tokens * d;
+        for (int s = (int)((int64_t)samples * part / count); s < (int)((int64_t)samples * (part + 1) / count); s++) {
+            widen_bf16(qkv + (int64_t)s * tokens * 3 * d, q, (int64_t)tokens * 3 * d);
+            attention(q, float_rows(o), 0, 1, tokens, d, heads, scores);
+            round_bf16(o, out + (int64_t)s * tokens * d, (int64_t)tokens * d);
+        }
     }
     free(scratch);
     return 0;
@@ -412,9 +516,12 @@ void dynfly_linear_f32(const dynfly_panels *layer, const float *x, const float *
 /* out [M, d] = the block applied to rows x [M, d] (`tokens` rows per sample, sample-major), its products on
  * `threads` threads. Returns 0, or -1 where scratch memory could not be allocated (out untouched). */
 int dynfly_encoder_block_f32(const dynfly_block *blk, const float *x, float *out, int M, int tokens, int threads) {
-    float *scratch = malloc(sizeof(float) * block_scratch(M, blk->dim, blk->fc1.out, tokens));
+    const int d = blk->dim, hidden = blk->fc1.out;
+    float *scratch = malloc(sizeof(float) * ((int64_t)M * (5 * d + hidden) + scores_floats(tokens)));
     if (!scratch) return -1;
-    block_rows(blk, x, out, M, tokens, threads, float32_product, scratch, 0);
+    float *h = scratch, *qkv = h + (int64_t)M * d, *a = qkv + (int64_t)M * 3 * d, *f = a + (int64_t)M * d;
+    const block_scratch t = {float_rows(h), float_rows(a), float_rows(f), qkv, f + (int64_t)M * hidden};
+    block_rows(blk, x, out, M, tokens, threads, float32_product, t);
     free(scratch);
     return 0;
 }

@@ -7,11 +7,14 @@ One call of :func:`encoder_block` runs a whole block on weights packed once (:cl
 layer-norm affines folded into the following layer, attention and GELU in registers, the residual stream in float32.
 
 - float32: the products read float32 column panels front to back with FMA;
-- bfloat16 (where the CPU has AMX-BF16): bf16 weights as AMX tiles, activations rounded to bf16 for each product,
-  float32 accumulation; the block's input and output are the bf16 network's rows.
+- bfloat16 (where the CPU has AMX-BF16): bf16 weights as AMX tiles, the rows each product multiplies written as
+  bf16 by the step before it, float32 accumulators (started from the bias or the residual) and residual stream;
+  the block's input and output are the bf16 network's rows.
 
 The products are split over torch's intra-op threads (the library shares torch's OpenMP runtime). :func:`use_for`
 says where the fused block is the faster path; :func:`disabled` turns it off for side-by-side measurements.
+Larger bf16 batches run their products on oneDNN and only their attention here (:func:`attention`,
+:func:`use_attention_for`).
 """
 
 from __future__ import annotations
@@ -32,10 +35,11 @@ SOURCE = "small_rows.c"
 PANEL = 32
 #: bf16 weights are padded to whole AMX tiles of 32 k values
 AMX_K = 32
-#: the block's float32 scratch (rows x (5 d + hidden) x 4 bytes) up to which it is used. Measured against the
-#: oneDNN path (6 paper-size bf16 blocks, 1 and 2 threads): faster up to 512 rows (1.2-2x; 9.4 MB), 2-3x slower
-#: at 2048 (38 MB)
-MAX_SCRATCH_BYTES = 16 << 20
+#: the block's scratch (:func:`scratch_bytes`) up to which the bf16 block is used. Measured against the oneDNN
+#: path with the native attention (6 paper-size blocks, 1 and 2 threads, ms): 128 rows 7.1 vs 7.6 (2 threads),
+#: 512 rows 25 vs 29 (2 threads) and 34-38 vs 33-35 (1 thread; 7.9 MB), 1024 rows 47-78 vs 42-91 (15.7 MB), 2048
+#: rows 108-151 vs 77-114
+MAX_SCRATCH_BYTES = 8 << 20
 #: float32 rows up to which the block is used: beyond, oneDNN's register-blocked GEMM outruns the 8-row panels
 #: (the paper-size sampler on 2 threads: batch 1 1.8x faster, batch 16 1.04x, batch 32 0.95x, batch 64 0.93x)
 FLOAT32_MAX_ROWS = 128
@@ -89,6 +93,8 @@ def _library() -> ctypes.CDLL | None:
             lib.dynfly_encoder_block_bf16.argtypes = block_args
             lib.dynfly_encoder_block_bf16.restype = ctypes.c_int
             lib.dynfly_amx_ready.restype = ctypes.c_int
+            lib.dynfly_attention_bf16.argtypes = [ctypes.c_void_p] * 2 + [ctypes.c_int] * 5
+            lib.dynfly_attention_bf16.restype = ctypes.c_int
     return lib
 
 
@@ -104,6 +110,19 @@ def bf16_available() -> bool:
     return lib is not None and hasattr(lib, "dynfly_encoder_block_bf16") and bool(lib.dynfly_amx_ready())
 
 
+def attention_available() -> bool:
+    """True where :func:`attention` runs: the library built with the bf16 instructions (it needs no AMX tiles)."""
+    lib = _library()
+    return lib is not None and hasattr(lib, "dynfly_attention_bf16")
+
+
+def use_attention_for(qkv: Tensor) -> bool:
+    """True where a bf16 block on oneDNN products should take :func:`attention` for its rows ``qkv``: bf16 on the
+    CPU, the kernel available, not inside :func:`disabled` (PyTorch's SDPA on 8 bf16 tokens per sample is about
+    3x slower)."""
+    return _enabled and qkv.dtype == torch.bfloat16 and qkv.device.type == "cpu" and attention_available()
+
+
 def status() -> str:
     """ "on" (with "+ bf16 AMX" where that runs), or why the kernels are not used (for reports)."""
     if not available():
@@ -111,8 +130,11 @@ def status() -> str:
     return "on + bf16 AMX" if bf16_available() else "on (float32 only: no AMX-BF16)"
 
 
-def scratch_bytes(rows: int, dim: int, hidden: int) -> int:
-    """Bytes of float32 scratch the block uses for ``rows`` rows of width ``dim`` and MLP width ``hidden``."""
+def scratch_bytes(rows: int, dim: int, hidden: int, dtype: torch.dtype = torch.float32) -> int:
+    """Bytes of scratch the block uses for ``rows`` rows of width ``dim`` and MLP width ``hidden``: float32
+    intermediates, or for bf16 float32 ones beside the bf16 rows its products multiply."""
+    if dtype == torch.bfloat16:
+        return rows * (4 * 5 * dim + 2 * (-(-dim // AMX_K) + -(-hidden // AMX_K)) * AMX_K)
     return 4 * rows * (5 * dim + hidden)
 
 
@@ -123,7 +145,7 @@ def use_for(x: Tensor, hidden: int) -> bool:
     if (
         not _enabled
         or x.device.type != "cpu"
-        or scratch_bytes(x.shape[0], x.shape[1], hidden) > MAX_SCRATCH_BYTES
+        or scratch_bytes(x.shape[0], x.shape[1], hidden, x.dtype) > MAX_SCRATCH_BYTES
     ):
         return False
     if x.dtype == torch.float32:
@@ -308,4 +330,25 @@ def encoder_block(x: Tensor, tokens: int, weights: EncoderBlockWeights) -> Tenso
         torch.get_num_threads(),
     ):
         raise MemoryError("small_rows.encoder_block: no scratch memory for the block")
+    return out
+
+
+def attention(qkv: Tensor, tokens: int, heads: int) -> Tensor:
+    """Softmax self-attention of each sample's ``tokens`` rows, per head, for bf16 rows ``qkv`` ``[B * tokens, 3 d]``
+    (q | k | v, heads side by side, sample-major) -> ``[B * tokens, d]`` bf16, computed in float32 and rounded
+    once (where :func:`attention_available`; the oneDNN path of a large bf16 block runs it between its products)."""
+    lib = _lib_or_raise()
+    if not attention_available():
+        raise RuntimeError(f"small_rows.attention: needs the library's bf16 kernels ({status()})")
+    if qkv.dim() != 2 or qkv.shape[1] % (3 * heads) or qkv.shape[0] % tokens:
+        raise ValueError(
+            f"small_rows.attention: rows [B * {tokens}, 3 d] with d % {heads} == 0, got {tuple(qkv.shape)}"
+        )
+    dim = qkv.shape[1] // 3
+    qkv = _rows(qkv, 3 * dim, torch.bfloat16, "small_rows.attention")
+    out = torch.empty(qkv.shape[0], dim, dtype=qkv.dtype)
+    if lib.dynfly_attention_bf16(
+        qkv.data_ptr(), out.data_ptr(), qkv.shape[0], tokens, dim, heads, torch.get_num_threads()
+    ):
+        raise MemoryError("small_rows.attention: no scratch memory")
     return out
