@@ -226,3 +226,26 @@ def test_bf16_attention_rejects_rows_that_are_not_whole_samples_and_heads() -> N
         small_rows.attention(torch.zeros(8, 96, dtype=torch.bfloat16), 8, 5)
     with pytest.raises(ValueError, match=r"torch\.float32"):
         small_rows.attention(torch.zeros(8, 96), 8, 4)
+
+
+@pytest.mark.parametrize("dtype", [torch.float32, torch.bfloat16])
+def test_the_reused_scratch_leaves_no_trace_between_blocks_and_threads(dtype: torch.dtype) -> None:
+    """Each calling thread keeps its scratch across calls (and drops it when it exits): a block of other widths and
+    row counts in between, or another thread, gives the same result as the first call."""
+    import threading
+
+    if dtype == torch.bfloat16 and not small_rows.bf16_available():
+        pytest.skip(f"native bf16: {small_rows.status()}")
+    first, other = _randomised_block(40, 2).to(dtype), _randomised_block(48, 4, seed=1).to(dtype)
+    x, y = torch.randn(34, 40).to(dtype), torch.randn(45, 48).to(dtype)
+    expected = small_rows.encoder_block(x, 17, _weights(first))
+    small_rows.encoder_block(y, 5, _weights(other))
+    assert torch.equal(small_rows.encoder_block(x, 17, _weights(first)), expected)
+    seen = []
+    for _ in range(3):  # each thread builds and drops its own scratch
+        worker = threading.Thread(
+            target=lambda: seen.append(small_rows.encoder_block(x, 17, _weights(first)))
+        )
+        worker.start()
+        worker.join()
+    assert len(seen) == 3 and all(torch.equal(out, expected) for out in seen)

@@ -18,8 +18,10 @@
 #include <immintrin.h>
 #include <math.h>
 #include <omp.h>
+#include <pthread.h>
 #include <stdint.h>
 #include <stdlib.h>
+#include <sys/mman.h>
 #include <sys/syscall.h>
 #include <unistd.h>
 
@@ -288,6 +290,48 @@ static void attention(const float *qkv, operand out, int first_sample, int end_s
     }
 }
 
+/* ----------------------------------------------------------------------------------------------- scratch */
+/* A block's intermediates are megabytes at a few hundred rows; allocated afresh per call they cost their page
+ * faults every time (a tenth of a 512-row bf16 block). Each calling thread keeps one growing buffer instead, in
+ * transparent huge pages where the kernel allows them, unmapped when the thread exits. */
+#define HUGE_PAGE (2u << 20)
+
+typedef struct {
+    void *at;
+    size_t bytes;
+} scratch_buffer;
+
+static pthread_key_t scratch_key;
+static pthread_once_t scratch_once = PTHREAD_ONCE_INIT;
+
+static void drop_scratch(void *buffer) {
+    scratch_buffer *b = buffer;
+    munmap(b->at, b->bytes);
+    free(b);
+}
+
+static void make_scratch_key(void) { pthread_key_create(&scratch_key, drop_scratch); }
+
+/* this thread's scratch of at least `bytes` (its contents undefined), or NULL where memory ran out */
+static void *thread_scratch(size_t bytes) {
+    pthread_once(&scratch_once, make_scratch_key);
+    scratch_buffer *b = pthread_getspecific(scratch_key);
+    if (b && b->bytes >= bytes) return b->at;
+    const size_t size = (bytes + HUGE_PAGE - 1) / HUGE_PAGE * HUGE_PAGE;
+    void *at = mmap(0, size, PROT_READ | PROT_WRITE, MAP_PRIVATE | MAP_ANONYMOUS, -1, 0);
+    if (at == MAP_FAILED) return 0;
+    madvise(at, size, MADV_HUGEPAGE);
+    if (!b && !(b = calloc(1, sizeof *b))) {
+        munmap(at, size);
+        return 0;
+    }
+    if (b->at) munmap(b->at, b->bytes);
+    b->at = at;
+    b->bytes = size;
+    pthread_setspecific(scratch_key, b);
+    return at;
+}
+
 /* ------------------------------------------------------------------------------------------------- block */
 /* One product of the block: y = epilogue(x W^T + b) on operand rows x (float32, or the AMX block's bf16) */
 typedef void (*product)(const dynfly_panels *layer, operand x, const float *res, operand y, int M, enum epilogue epi,
@@ -464,7 +508,7 @@ int dynfly_encoder_block_bf16(const dynfly_block *blk, const uint16_t *x, uint16
                               int threads) {
     const int d = blk->dim, hidden = blk->fc1.out;
     const int64_t floats = (int64_t)M * 5 * d + scores_floats(tokens), halves = (int64_t)M * (pad32(d) + pad32(hidden));
-    float *scratch = malloc(sizeof(float) * floats + sizeof(uint16_t) * halves);
+    float *scratch = thread_scratch(sizeof(float) * floats + sizeof(uint16_t) * halves);
     if (!scratch) return -1;
     float *xf = scratch, *o = xf + (int64_t)M * d, *qkv = o + (int64_t)M * d, *scores = qkv + (int64_t)M * 3 * d;
     uint16_t *h = (uint16_t *)(scores + scores_floats(tokens)), *f = h + (int64_t)M * pad32(d);
@@ -474,7 +518,6 @@ int dynfly_encoder_block_bf16(const dynfly_block *blk, const uint16_t *x, uint16
     widen_bf16(x, xf, (int64_t)M * d);
     block_rows(blk, xf, o, M, tokens, threads, amx_product, t);
     round_bf16(o, out, (int64_t)M * d);
-    free(scratch);
     return 0;
 }
 
@@ -517,11 +560,10 @@ void dynfly_linear_f32(const dynfly_panels *layer, const float *x, const float *
  * `threads` threads. Returns 0, or -1 where scratch memory could not be allocated (out untouched). */
 int dynfly_encoder_block_f32(const dynfly_block *blk, const float *x, float *out, int M, int tokens, int threads) {
     const int d = blk->dim, hidden = blk->fc1.out;
-    float *scratch = malloc(sizeof(float) * ((int64_t)M * (5 * d + hidden) + scores_floats(tokens)));
+    float *scratch = thread_scratch(sizeof(float) * ((int64_t)M * (5 * d + hidden) + scores_floats(tokens)));
     if (!scratch) return -1;
     float *h = scratch, *qkv = h + (int64_t)M * d, *a = qkv + (int64_t)M * 3 * d, *f = a + (int64_t)M * d;
     const block_scratch t = {float_rows(h), float_rows(a), float_rows(f), qkv, f + (int64_t)M * hidden};
     block_rows(blk, x, out, M, tokens, threads, float32_product, t);
-    free(scratch);
     return 0;
 }

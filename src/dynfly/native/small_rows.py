@@ -14,7 +14,8 @@ layer-norm affines folded into the following layer, attention and GELU in regist
 The products are split over torch's intra-op threads (the library shares torch's OpenMP runtime). :func:`use_for`
 says where the fused block is the faster path; :func:`disabled` turns it off for side-by-side measurements.
 Larger bf16 batches run their products on oneDNN and only their attention here (:func:`attention`,
-:func:`use_attention_for`).
+:func:`use_attention_for`). Each thread that runs a block keeps its scratch (:func:`scratch_bytes`, in huge pages
+where the kernel allows) for its next call, and releases it when it exits.
 """
 
 from __future__ import annotations
