@@ -105,6 +105,26 @@ def test_bf16_inference_is_close_to_fp32(conditioning: str) -> None:
         torch.testing.assert_close(head.generate(intent, noise=noise), bf16)
 
 
+def test_packed_bf16_network_keeps_its_token_input_and_output_layers_in_float32() -> None:
+    """CPU inference copies in bf16 compute the 3-wide ``w_in`` / ``out`` and the final norm in float32 (PyTorch's
+    bf16 CPU kernels are several times slower at those sizes); the condition and the blocks stay bf16."""
+    head = _randomised(SplineDiTHead(CONTEXT_DIM, HORIZON, **TINY))
+    head.inference_dtype = "bfloat16"
+    net = head.inference_net()
+    if net.blocks[0]._packed is None:
+        pytest.skip("no oneDNN: the inference copy is not packed")
+    assert net.dtype == torch.bfloat16 and net.blocks[0].qkv.weight.dtype == torch.bfloat16
+    assert {layer.weight.dtype for layer in (net.w_in, net.final_norm, net.out)} == {torch.float32}
+    x, tau, intent = _noise(), torch.rand(5), _intent(tokens=None)
+    context, target = intent.context, intent.target
+    cond = net.condition(net.static_condition(context, target), net.time_embedding(tau))
+    velocity = net.denoise(x, cond)
+    assert velocity.dtype == torch.float32
+    exact = head.net.double()(x.double(), tau.double(), context.double(), target.double())
+    all_bf16 = copy.deepcopy(head.net).bfloat16().eval()(x, tau, context, target).double()
+    assert (velocity.double() - exact).abs().max() <= (all_bf16 - exact).abs().max()
+
+
 @pytest.mark.skipif(not small_rows.bf16_available(), reason=f"native bf16 kernels: {small_rows.status()}")
 def test_bf16_few_rows_run_the_native_amx_blocks_and_stay_close_to_fp32(monkeypatch) -> None:
     head = _randomised(SplineDiTHead(CONTEXT_DIM, HORIZON, **TINY))

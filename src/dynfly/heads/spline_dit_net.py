@@ -82,7 +82,8 @@ class SplineDiT(nn.Module):
 
     @property
     def dtype(self) -> torch.dtype:
-        return self.out.weight.dtype
+        """The dtype the condition and the blocks compute in (the token input / output layers may differ)."""
+        return self.fuse[0].weight.dtype
 
     @property
     def condition_dim(self) -> int:
@@ -112,13 +113,13 @@ class SplineDiT(nn.Module):
 
     def denoise(self, x: Tensor, cond: Tensor) -> Tensor:
         """Velocity ``[B, N, 3]`` of control points ``x`` ``[B, N, 3]`` under ``cond`` ``[B, condition_dim]``."""
-        tokens = self.w_in(x.to(self.dtype)) + self.pos
+        tokens = self.w_in(x.to(self.w_in.weight.dtype)) + self.pos
         if self.conditioning == "add":
             batch, n, d = tokens.shape
-            rows = (tokens + cond.unsqueeze(1)).reshape(batch * n, d)
+            rows = (tokens + cond.unsqueeze(1)).reshape(batch * n, d).to(self.dtype)
             for blk in self.blocks:
                 rows = blk(rows, n)
-            return self.out(self.final_norm(rows)).view(batch, n, -1)
+            return self.out(self.final_norm(rows.to(self.out.weight.dtype))).view(batch, n, -1)
         width = 6 * self.hidden_dim
         for i, blk in enumerate(self.blocks):
             tokens = blk(tokens, cond[..., i * width : (i + 1) * width])
@@ -127,10 +128,15 @@ class SplineDiT(nn.Module):
 
     def pack(self) -> SplineDiT:
         """Pre-pack the encoder blocks' linear layers for CPU inference (``conditioning="add"``; see
-        :class:`PreNormEncoderBlock`); only eval-mode forwards use them. Returns ``self``."""
+        :class:`PreNormEncoderBlock`); only eval-mode forwards use them. In a bf16 network the token input and
+        output layers (``w_in``, ``final_norm``, ``out``: 3-wide products and one norm) return to float32: PyTorch's
+        bf16 CPU kernels take 40-100 us for them per call at 8 tokens, a tenth of a batch-1 sampling step, float32
+        ones 4-10 us. Returns ``self``."""
         if self.conditioning == "add":
             for blk in self.blocks:
                 blk.pack(rows_hint=self.n_ctrl)
+            for layer in (self.w_in, self.final_norm, self.out):
+                layer.float()
         return self
 
     def _load_from_state_dict(self, state_dict, prefix, *args, **kwargs) -> None:
