@@ -98,13 +98,22 @@ static inline __m512 gelu16(__m512 v) {
     return _mm512_mul_ps(_mm512_mul_ps(_mm512_set1_ps(0.5f), v), _mm512_add_ps(_mm512_set1_ps(1.0f), erf));
 }
 
-static inline float dot(const float *a, const float *b, int n) {
-    __m512 acc = _mm512_setzero_ps();
-    for (int i = 0; i < n; i += 16) {
-        const __mmask16 m = first(n - i);
-        acc = _mm512_fmadd_ps(_mm512_maskz_loadu_ps(m, a + i), _mm512_maskz_loadu_ps(m, b + i), acc);
-    }
-    return _mm512_reduce_add_ps(acc);
+/* Lane j < 8 of the result: the sum of acc[j]'s 16 lanes, added in the order of GCC's _mm512_reduce_add_ps (lane
+ * i + lane i + 8, then i + i + 4, i + i + 2, i + i + 1), so that eight sums at once equal eight reductions. */
+static inline __m512 reduce_add_8(const __m512 acc[8]) {
+    __m512 t[4], u[2];
+    for (int p = 0; p < 4; p++) /* per source: lanes i + i + 8, two sources per vector */
+        t[p] = _mm512_add_ps(_mm512_shuffle_f32x4(acc[2 * p], acc[2 * p + 1], _MM_SHUFFLE(1, 0, 1, 0)),
+                             _mm512_shuffle_f32x4(acc[2 * p], acc[2 * p + 1], _MM_SHUFFLE(3, 2, 3, 2)));
+    for (int p = 0; p < 2; p++) /* i + i + 4: 128-bit lane k of u[p] holds source 4 p + k */
+        u[p] = _mm512_add_ps(_mm512_shuffle_f32x4(t[2 * p], t[2 * p + 1], _MM_SHUFFLE(2, 0, 2, 0)),
+                             _mm512_shuffle_f32x4(t[2 * p], t[2 * p + 1], _MM_SHUFFLE(3, 1, 3, 1)));
+    /* i + i + 2, then i + i + 1: lane 4 k holds the sum of source k, lane 4 k + 1 that of source 4 + k */
+    const __m512 s = _mm512_add_ps(_mm512_shuffle_ps(u[0], u[1], _MM_SHUFFLE(1, 0, 1, 0)),
+                                   _mm512_shuffle_ps(u[0], u[1], _MM_SHUFFLE(3, 2, 3, 2)));
+    const __m512 r = _mm512_add_ps(_mm512_shuffle_ps(s, s, _MM_SHUFFLE(2, 0, 2, 0)),
+                                   _mm512_shuffle_ps(s, s, _MM_SHUFFLE(3, 1, 3, 1)));
+    return _mm512_permutexvar_ps(_mm512_set_epi32(15, 14, 11, 10, 7, 6, 3, 2, 13, 9, 5, 1, 12, 8, 4, 0), r);
 }
 
 /* ----------------------------------------------------------------------------------------------- operands */
@@ -262,11 +271,23 @@ static void attention(const float *qkv, operand out, int first_sample, int end_s
         for (int h = 0; h < heads; h++) {
             for (int i = 0; i < tokens; i++) {
                 const float *q = base + (int64_t)i * 3 * d + h * dh;
-                float top = -INFINITY;
-                for (int j = 0; j < tokens; j++) {
-                    scores[j] = dot(q, base + (int64_t)j * 3 * d + d + h * dh, dh) * scale;
-                    top = scores[j] > top ? scores[j] : top;
+                /* scores of eight keys at a time: q . k_j in 16-lane partial sums, reduced together */
+                for (int j0 = 0; j0 < tokens; j0 += 8) {
+                    __m512 acc[8];
+                    for (int j = 0; j < 8; j++) acc[j] = _mm512_setzero_ps();
+                    for (int c = 0; c < dh; c += 16) {
+                        const __mmask16 m = first(dh - c);
+                        const __m512 qc = _mm512_maskz_loadu_ps(m, q + c);
+                        for (int j = 0; j < 8; j++) {
+                            const float *k = base + (int64_t)(j0 + j) * 3 * d + d + h * dh + c;
+                            acc[j] = _mm512_fmadd_ps(qc, _mm512_maskz_loadu_ps(j0 + j < tokens ? m : 0, k), acc[j]);
+                        }
+                    }
+                    _mm512_mask_storeu_ps(scores + j0, first(tokens - j0 < 8 ? tokens - j0 : 8),
+                                          _mm512_mul_ps(reduce_add_8(acc), _mm512_set1_ps(scale)));
                 }
+                float top = -INFINITY;
+                for (int j = 0; j < tokens; j++) top = scores[j] > top ? scores[j] : top;
                 float total = 0.0f;
                 for (int j = 0; j < tokens; j += 16) {
                     const __mmask16 m = first(tokens - j);
