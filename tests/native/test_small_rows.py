@@ -180,11 +180,11 @@ def test_use_for_follows_the_measured_crossovers() -> None:
     assert small_rows.use_for(torch.zeros(cap, 512), 2048)
     assert not small_rows.use_for(torch.zeros(cap + 1, 512), 2048)
     assert small_rows.scratch_bytes(512, 512, 2048) == 512 * (5 * 512 + 2048) * 4
-    # float32 qkv, residual and input rows; bf16 product inputs padded to 32 columns
-    assert small_rows.scratch_bytes(4, 40, 100, torch.bfloat16) == 4 * (4 * 5 * 40 + 2 * (64 + 128))
+    # float32 qkv, residual and input rows; bf16 product inputs padded to 32 columns and one more cache line
+    assert small_rows.scratch_bytes(4, 40, 100, torch.bfloat16) == 4 * (4 * 5 * 40 + 2 * (64 + 32 + 128 + 32))
     if small_rows.bf16_available():
-        assert small_rows.use_for(torch.zeros(512, 512, dtype=torch.bfloat16), 2048)  # 7.9 MB
-        assert not small_rows.use_for(torch.zeros(1024, 512, dtype=torch.bfloat16), 2048)  # 15.7 MB
+        assert small_rows.use_for(torch.zeros(512, 512, dtype=torch.bfloat16), 2048)  # 7.6 MiB
+        assert not small_rows.use_for(torch.zeros(1024, 512, dtype=torch.bfloat16), 2048)  # 15.1 MiB
     assert not small_rows.use_for(torch.zeros(8, 512, dtype=torch.float64), 2048)
     with small_rows.disabled():
         assert not small_rows.use_for(torch.zeros(8, 512), 2048)

@@ -119,8 +119,12 @@ static inline __m512 reduce_add_8(const __m512 acc[8]) {
 /* ----------------------------------------------------------------------------------------------- operands */
 static inline int pad32(int n) { return (n + 31) / 32 * 32; }
 
-/* Rows a step writes: float32 [M, width], or bf16 [M, pad32(width)] (the AMX block's product inputs, written
- * directly by the step before the product; columns width .. pad32(width) stay zero) */
+/* bf16 values from one bf16 operand row to the next: pad32(width) and one cache line more, so that the 16 rows of
+ * a tile do not share one L1 set (at width 2048 they would lie exactly 4 KiB apart) */
+static inline int bf16_stride(int width) { return pad32(width) + 32; }
+
+/* Rows a step writes: float32 [M, width], or bf16 [M, bf16_stride(width)] (the AMX block's product inputs,
+ * written directly by the step before the product; columns width .. pad32(width) stay zero) */
 typedef struct {
     void *rows;
     int bf16;
@@ -130,7 +134,7 @@ static inline operand float_rows(float *rows) { return (operand){rows, 0}; }
 
 /* where row `row`, column `col` of `o` (of `width` columns) lies */
 static inline void *operand_at(operand o, int width, int64_t row, int col) {
-    return o.bf16 ? (void *)((uint16_t *)o.rows + row * pad32(width) + col)
+    return o.bf16 ? (void *)((uint16_t *)o.rows + row * bf16_stride(width) + col)
                   : (void *)((float *)o.rows + row * width + col);
 }
 
@@ -396,6 +400,8 @@ static int64_t scores_floats(int tokens) { return (tokens + 15) / 16 * 16; }
 #define XFEATURE_XTILEDATA 18
 #define TILE_ROWS 16
 #define TILE_BYTES 1024
+/* k blocks of 32 (32 KiB of a panel's weights) per pass over the panels, where a product has more */
+#define K_CHUNK_BLOCKS 16
 
 typedef struct {
     uint8_t palette, start_row, reserved[14];
@@ -427,30 +433,87 @@ static void add_bias_panel(const dynfly_panels *layer, const float *res, float *
     }
 }
 
+/* tmm0, tmm1 += x's tile rows (`stride` bf16 apart) times the two column groups' weight tiles w0, w1, over k blocks
+ * [k0, k1) of 32 */
+static inline void multiply_tiles(const uint16_t *x, int stride, const uint16_t *w0, const uint16_t *w1, int k0,
+                                  int k1) {
+    for (int kb = k0; kb < k1; kb++) {
+        const int64_t k = (int64_t)kb * (TILE_BYTES / 2);
+        _mm_prefetch((const char *)(w0 + k) + PREFETCH_L2_BYTES, _MM_HINT_T1);
+        _mm_prefetch((const char *)(w1 + k) + PREFETCH_L2_BYTES, _MM_HINT_T1);
+        _tile_loadd(2, x + kb * 32, stride * 2);
+        _tile_loadd(3, w0 + k, 64);
+        _tile_loadd(4, w1 + k, 64);
+        _tile_dpbf16ps(0, 2, 3);
+        _tile_dpbf16ps(1, 2, 4);
+    }
+}
+
+static inline void configure_for(int m, int *configured) {
+    if (m != *configured) {
+        configure_tiles(m);
+        *configured = m;
+    }
+}
+
+/* Whole panels [first_panel, end_panel) of a float32 PLAIN or RESIDUAL product, accumulated in y over chunks of
+ * K_CHUNK_BLOCKS k blocks, each chunk passing every panel: the chunk's columns of x (rows x 1 KiB) stay in L2
+ * instead of all of x (2 MiB at 512 rows of K = 2048) being read again from L3 for every panel. */
+static void amx_panels_in_k_chunks(const dynfly_panels *layer, const uint16_t *x, const float *res, float *y, int M,
+                                   enum epilogue epi, int first_panel, int end_panel, int *configured) {
+    const int N = layer->out, blocks = pad32(layer->in) / 32, stride = bf16_stride(layer->in);
+    const uint16_t *w = layer->w;
+    if (epi == RESIDUAL)
+        for (int p = first_panel; p < end_panel; p++) add_bias_panel(layer, res, y, M, p);
+    for (int k0 = 0; k0 < blocks; k0 += K_CHUNK_BLOCKS) {
+        const int k1 = blocks < k0 + K_CHUNK_BLOCKS ? blocks : k0 + K_CHUNK_BLOCKS;
+        for (int p = first_panel; p < end_panel; p++) {
+            const uint16_t *w0 = w + (int64_t)2 * p * blocks * (TILE_BYTES / 2);
+            const uint16_t *w1 = w0 + (int64_t)blocks * (TILE_BYTES / 2);
+            for (int r = 0; r < M; r += TILE_ROWS) {
+                const int64_t at = (int64_t)r * N + p * PANEL;
+                configure_for(M - r < TILE_ROWS ? M - r : TILE_ROWS, configured);
+                if (epi == RESIDUAL || k0 > 0) {
+                    _tile_loadd(0, y + at, N * 4);
+                    _tile_loadd(1, y + at + 16, N * 4);
+                } else {
+                    _tile_loadd(0, layer->b + p * PANEL, 0);
+                    _tile_loadd(1, layer->b + p * PANEL + 16, 0);
+                }
+                multiply_tiles(x + (int64_t)r * stride, stride, w0, w1, k0, k1);
+                _tile_stored(0, y + at, N * 4);
+                _tile_stored(1, y + at + 16, N * 4);
+            }
+        }
+    }
+}
+
 /* The accumulators start from the bias (a tile load with row stride 0) or, with RESIDUAL, from y = res + b;
  * where nothing but a store follows (float32 output, a whole panel) they are stored into y directly, else
  * through `c` and the vector epilogue. */
 static void amx_panels(const dynfly_panels *layer, const void *x_rows, const float *res, operand y, int M,
                        enum epilogue epi, int first_panel, int end_panel) {
-    const int K32 = pad32(layer->in), N = layer->out, blocks = K32 / 32;
+    const int K32 = pad32(layer->in), stride = bf16_stride(layer->in), N = layer->out, blocks = K32 / 32;
     const uint16_t *x = x_rows, *w = layer->w;
     float c[TILE_ROWS * PANEL];
-    int configured = 0;
+    int configured = 0, p = first_panel;
+    const int whole_end = N / PANEL < end_panel ? N / PANEL : end_panel, residual = epi == RESIDUAL;
+    if (blocks > K_CHUNK_BLOCKS && !y.bf16 && epi != GELU && p < whole_end) {
+        amx_panels_in_k_chunks(layer, x, res, y.rows, M, epi, p, whole_end, &configured);
+        p = whole_end;
+    }
     /* panels outer, rows inner: a panel's tiles (K32 x 32 bf16) stay in L2 while every row block passes */
-    for (int p = first_panel; p < end_panel; p++) {
+    for (; p < end_panel; p++) {
         const uint16_t *w0 = w + (int64_t)2 * p * blocks * (TILE_BYTES / 2);
         const uint16_t *w1 = w0 + (int64_t)blocks * (TILE_BYTES / 2);
         const int cols = N - p * PANEL < PANEL ? N - p * PANEL : PANEL;
-        const int direct = cols == PANEL && !y.bf16 && epi != GELU, residual = epi == RESIDUAL;
+        const int direct = cols == PANEL && !y.bf16 && epi != GELU;
         float *yf = y.rows;
         if (residual) add_bias_panel(layer, res, yf, M, p);
         for (int r = 0; r < M; r += TILE_ROWS) {
             const int m = M - r < TILE_ROWS ? M - r : TILE_ROWS;
             const int64_t at = (int64_t)r * N + p * PANEL;
-            if (m != configured) {
-                configure_tiles(m);
-                configured = m;
-            }
+            configure_for(m, &configured);
             if (residual && direct) {
                 _tile_loadd(0, yf + at, N * 4);
                 _tile_loadd(1, yf + at + 16, N * 4);
@@ -461,16 +524,7 @@ static void amx_panels(const dynfly_panels *layer, const void *x_rows, const flo
                 _tile_loadd(0, layer->b + p * PANEL, 0);
                 _tile_loadd(1, layer->b + p * PANEL + 16, 0);
             }
-            for (int kb = 0; kb < blocks; kb++) {
-                const int64_t k = (int64_t)kb * (TILE_BYTES / 2);
-                _mm_prefetch((const char *)(w0 + k) + PREFETCH_L2_BYTES, _MM_HINT_T1);
-                _mm_prefetch((const char *)(w1 + k) + PREFETCH_L2_BYTES, _MM_HINT_T1);
-                _tile_loadd(2, x + (int64_t)r * K32 + kb * 32, K32 * 2);
-                _tile_loadd(3, w0 + k, 64);
-                _tile_loadd(4, w1 + k, 64);
-                _tile_dpbf16ps(0, 2, 3);
-                _tile_dpbf16ps(1, 2, 4);
-            }
+            multiply_tiles(x + (int64_t)r * stride, stride, w0, w1, 0, blocks);
             if (direct) {
                 _tile_stored(0, yf + at, N * 4);
                 _tile_stored(1, yf + at + 16, N * 4);
@@ -515,12 +569,10 @@ static void round_bf16(const float *x, uint16_t *out, int64_t n) {
     }
 }
 
-/* zeroes columns width .. pad32(width) of bf16 operand rows [M, pad32(width)] (the tiles multiply them) */
+/* zeroes columns width .. pad32(width) of bf16 operand rows (the tiles multiply them) */
 static void zero_padding(uint16_t *rows, int M, int width) {
-    const int padded = pad32(width);
-    if (padded == width) return;
     for (int64_t r = 0; r < M; r++)
-        for (int i = width; i < padded; i++) rows[r * padded + i] = 0;
+        for (int i = width; i < pad32(width); i++) rows[r * bf16_stride(width) + i] = 0;
 }
 
 /* The block on bf16 rows x -> out [M, d] with bf16 AMX weights (dynfly_amx_ready() first); the residual stream,
@@ -528,11 +580,11 @@ static void zero_padding(uint16_t *rows, int M, int width) {
 int dynfly_encoder_block_bf16(const dynfly_block *blk, const uint16_t *x, uint16_t *out, int M, int tokens,
                               int threads) {
     const int d = blk->dim, hidden = blk->fc1.out;
-    const int64_t floats = (int64_t)M * 5 * d + scores_floats(tokens), halves = (int64_t)M * (pad32(d) + pad32(hidden));
+    const int64_t floats = (int64_t)M * 5 * d + scores_floats(tokens), halves = (int64_t)M * (bf16_stride(d) + bf16_stride(hidden));
     float *scratch = thread_scratch(sizeof(float) * floats + sizeof(uint16_t) * halves);
     if (!scratch) return -1;
     float *xf = scratch, *o = xf + (int64_t)M * d, *qkv = o + (int64_t)M * d, *scores = qkv + (int64_t)M * 3 * d;
-    uint16_t *h = (uint16_t *)(scores + scores_floats(tokens)), *f = h + (int64_t)M * pad32(d);
+    uint16_t *h = (uint16_t *)(scores + scores_floats(tokens)), *f = h + (int64_t)M * bf16_stride(d);
     zero_padding(h, M, d);
     zero_padding(f, M, hidden);
     const block_scratch t = {{h, 1}, {h, 1}, {f, 1}, qkv, scores};

@@ -134,8 +134,8 @@ def status() -> str:
 def scratch_bytes(rows: int, dim: int, hidden: int, dtype: torch.dtype = torch.float32) -> int:
     """Bytes of scratch the block uses for ``rows`` rows of width ``dim`` and MLP width ``hidden``: float32
     intermediates, or for bf16 float32 ones beside the bf16 rows its products multiply."""
-    if dtype == torch.bfloat16:
-        return rows * (4 * 5 * dim + 2 * (-(-dim // AMX_K) + -(-hidden // AMX_K)) * AMX_K)
+    if dtype == torch.bfloat16:  # bf16 rows padded to 32 values, plus a cache line against L1-set conflicts
+        return rows * (4 * 5 * dim + 2 * ((-(-dim // AMX_K) + -(-hidden // AMX_K)) * AMX_K + 2 * AMX_K))
     return 4 * rows * (5 * dim + hidden)
 
 
