@@ -456,6 +456,33 @@ static inline void configure_for(int m, int *configured) {
     }
 }
 
+/* A row block's accumulators, stored to `c` ([m][PANEL] float32), waiting for their vector epilogue */
+typedef struct {
+    const float *c;
+    int row, m, panel, done;
+} stored_block;
+
+/* row `b->done` of the stored block through the epilogue into y (RESIDUAL: y already holds res + b) */
+static inline void finish_next_row(const dynfly_panels *layer, stored_block *b, operand y, enum epilogue epi) {
+    const int N = layer->out, col = b->panel * PANEL, cols = N - col < PANEL ? N - col : PANEL, i = b->done++;
+    const int64_t row = b->row + i;
+    finish_row(_mm512_loadu_ps(b->c + i * PANEL), _mm512_loadu_ps(b->c + i * PANEL + 16),
+               epi == RESIDUAL ? (float *)y.rows + row * N + col : 0, operand_at(y, N, row, col), y.bf16, first(cols),
+               first(cols - 16), epi);
+}
+
+/* multiply_tiles over all k blocks, with the rows of the previous block's epilogue spread between the k steps:
+ * the vector work runs while the tile unit works on this block instead of after it */
+static inline void multiply_tiles_finishing(const uint16_t *x, int stride, const uint16_t *w0, const uint16_t *w1,
+                                            int blocks, const dynfly_panels *layer, stored_block *waiting, operand y,
+                                            enum epilogue epi) {
+    for (int kb = 0; kb < blocks; kb++) {
+        multiply_tiles(x, stride, w0, w1, kb, kb + 1);
+        if (waiting->done < waiting->m) finish_next_row(layer, waiting, y, epi);
+    }
+    while (waiting->done < waiting->m) finish_next_row(layer, waiting, y, epi);
+}
+
 /* Whole panels [first_panel, end_panel) of a float32 PLAIN or RESIDUAL product, accumulated in y over chunks of
  * K_CHUNK_BLOCKS k blocks, each chunk passing every panel: the chunk's columns of x (rows x 1 KiB) stay in L2
  * instead of all of x (2 MiB at 512 rows of K = 2048) being read again from L3 for every panel. */
@@ -495,7 +522,8 @@ static void amx_panels(const dynfly_panels *layer, const void *x_rows, const flo
                        enum epilogue epi, int first_panel, int end_panel) {
     const int K32 = pad32(layer->in), stride = bf16_stride(layer->in), N = layer->out, blocks = K32 / 32;
     const uint16_t *x = x_rows, *w = layer->w;
-    float c[TILE_ROWS * PANEL];
+    float c[2][TILE_ROWS * PANEL]; /* the block being stored and the one waiting for its epilogue */
+    stored_block waiting = {c[1], 0, 0, 0, 0};
     int configured = 0, p = first_panel;
     const int whole_end = N / PANEL < end_panel ? N / PANEL : end_panel, residual = epi == RESIDUAL;
     if (blocks > K_CHUNK_BLOCKS && !y.bf16 && epi != GELU && p < whole_end) {
@@ -524,23 +552,20 @@ static void amx_panels(const dynfly_panels *layer, const void *x_rows, const flo
                 _tile_loadd(0, layer->b + p * PANEL, 0);
                 _tile_loadd(1, layer->b + p * PANEL + 16, 0);
             }
-            multiply_tiles(x + (int64_t)r * stride, stride, w0, w1, 0, blocks);
             if (direct) {
+                multiply_tiles(x + (int64_t)r * stride, stride, w0, w1, 0, blocks);
                 _tile_stored(0, yf + at, N * 4);
                 _tile_stored(1, yf + at + 16, N * 4);
                 continue;
             }
-            _tile_stored(0, c, PANEL * 4);
-            _tile_stored(1, c + 16, PANEL * 4);
-            const __mmask16 m0 = first(cols), m1 = first(cols - 16);
-            for (int i = 0; i < m; i++) {
-                const int64_t row = r + i;
-                finish_row(_mm512_loadu_ps(c + i * PANEL), _mm512_loadu_ps(c + i * PANEL + 16),
-                           residual ? yf + row * N + p * PANEL : 0, operand_at(y, N, row, p * PANEL), y.bf16, m0, m1,
-                           epi);
-            }
+            multiply_tiles_finishing(x + (int64_t)r * stride, stride, w0, w1, blocks, layer, &waiting, y, epi);
+            float *to = (float *)(waiting.c == c[0] ? c[1] : c[0]);
+            _tile_stored(0, to, PANEL * 4);
+            _tile_stored(1, to + 16, PANEL * 4);
+            waiting = (stored_block){to, r, m, p, 0};
         }
     }
+    while (waiting.done < waiting.m) finish_next_row(layer, &waiting, y, epi);
     _tile_release();
 }
 
