@@ -462,25 +462,25 @@ typedef struct {
     int row, m, panel, done;
 } stored_block;
 
-/* row `b->done` of the stored block through the epilogue into y (RESIDUAL: y already holds res + b) */
-static inline void finish_next_row(const dynfly_panels *layer, stored_block *b, operand y, enum epilogue epi) {
+/* row `b->done` of the stored block (bias included) through the epilogue into y */
+static inline void finish_next_row(const dynfly_panels *layer, stored_block *b, const float *res, operand y,
+                                   enum epilogue epi) {
     const int N = layer->out, col = b->panel * PANEL, cols = N - col < PANEL ? N - col : PANEL, i = b->done++;
     const int64_t row = b->row + i;
     finish_row(_mm512_loadu_ps(b->c + i * PANEL), _mm512_loadu_ps(b->c + i * PANEL + 16),
-               epi == RESIDUAL ? (float *)y.rows + row * N + col : 0, operand_at(y, N, row, col), y.bf16, first(cols),
-               first(cols - 16), epi);
+               res ? res + row * N + col : 0, operand_at(y, N, row, col), y.bf16, first(cols), first(cols - 16), epi);
 }
 
 /* multiply_tiles over all k blocks, with the rows of the previous block's epilogue spread between the k steps:
  * the vector work runs while the tile unit works on this block instead of after it */
 static inline void multiply_tiles_finishing(const uint16_t *x, int stride, const uint16_t *w0, const uint16_t *w1,
-                                            int blocks, const dynfly_panels *layer, stored_block *waiting, operand y,
-                                            enum epilogue epi) {
+                                            int blocks, const dynfly_panels *layer, stored_block *waiting,
+                                            const float *res, operand y, enum epilogue epi) {
     for (int kb = 0; kb < blocks; kb++) {
         multiply_tiles(x, stride, w0, w1, kb, kb + 1);
-        if (waiting->done < waiting->m) finish_next_row(layer, waiting, y, epi);
+        if (waiting->done < waiting->m) finish_next_row(layer, waiting, res, y, epi);
     }
-    while (waiting->done < waiting->m) finish_next_row(layer, waiting, y, epi);
+    while (waiting->done < waiting->m) finish_next_row(layer, waiting, res, y, epi);
 }
 
 /* Whole panels [first_panel, end_panel) of a float32 PLAIN or RESIDUAL product, accumulated in y over chunks of
@@ -525,7 +525,7 @@ static void amx_panels(const dynfly_panels *layer, const void *x_rows, const flo
     float c[2][TILE_ROWS * PANEL]; /* the block being stored and the one waiting for its epilogue */
     stored_block waiting = {c[1], 0, 0, 0, 0};
     int configured = 0, p = first_panel;
-    const int whole_end = N / PANEL < end_panel ? N / PANEL : end_panel, residual = epi == RESIDUAL;
+    const int whole_end = N / PANEL < end_panel ? N / PANEL : end_panel;
     if (blocks > K_CHUNK_BLOCKS && !y.bf16 && epi != GELU && p < whole_end) {
         amx_panels_in_k_chunks(layer, x, res, y.rows, M, epi, p, whole_end, &configured);
         p = whole_end;
@@ -535,37 +535,28 @@ static void amx_panels(const dynfly_panels *layer, const void *x_rows, const flo
         const uint16_t *w0 = w + (int64_t)2 * p * blocks * (TILE_BYTES / 2);
         const uint16_t *w1 = w0 + (int64_t)blocks * (TILE_BYTES / 2);
         const int cols = N - p * PANEL < PANEL ? N - p * PANEL : PANEL;
-        const int direct = cols == PANEL && !y.bf16 && epi != GELU;
+        const int direct = cols == PANEL && epi == PLAIN && !y.bf16;
         float *yf = y.rows;
-        if (residual) add_bias_panel(layer, res, yf, M, p);
         for (int r = 0; r < M; r += TILE_ROWS) {
             const int m = M - r < TILE_ROWS ? M - r : TILE_ROWS;
             const int64_t at = (int64_t)r * N + p * PANEL;
             configure_for(m, &configured);
-            if (residual && direct) {
-                _tile_loadd(0, yf + at, N * 4);
-                _tile_loadd(1, yf + at + 16, N * 4);
-            } else if (residual) {
-                _tile_zero(0);
-                _tile_zero(1);
-            } else {
-                _tile_loadd(0, layer->b + p * PANEL, 0);
-                _tile_loadd(1, layer->b + p * PANEL + 16, 0);
-            }
+            _tile_loadd(0, layer->b + p * PANEL, 0);
+            _tile_loadd(1, layer->b + p * PANEL + 16, 0);
             if (direct) {
                 multiply_tiles(x + (int64_t)r * stride, stride, w0, w1, 0, blocks);
                 _tile_stored(0, yf + at, N * 4);
                 _tile_stored(1, yf + at + 16, N * 4);
                 continue;
             }
-            multiply_tiles_finishing(x + (int64_t)r * stride, stride, w0, w1, blocks, layer, &waiting, y, epi);
+            multiply_tiles_finishing(x + (int64_t)r * stride, stride, w0, w1, blocks, layer, &waiting, res, y, epi);
             float *to = (float *)(waiting.c == c[0] ? c[1] : c[0]);
             _tile_stored(0, to, PANEL * 4);
             _tile_stored(1, to + 16, PANEL * 4);
             waiting = (stored_block){to, r, m, p, 0};
         }
     }
-    while (waiting.done < waiting.m) finish_next_row(layer, &waiting, y, epi);
+    while (waiting.done < waiting.m) finish_next_row(layer, &waiting, res, y, epi);
     _tile_release();
 }
 
