@@ -68,7 +68,7 @@ def test_packed_block_equals_the_plain_block(dtype: torch.dtype, atol: float, na
     block.load_state_dict(_torch_layer().to(dtype).state_dict())
     block.eval()
     x = torch.randn(BATCH * TOKENS, D).to(dtype)
-    if native and not small_rows.use_for(x, block.fc1.out_features):
+    if native and not small_rows.use_for(x):
         pytest.skip(f"the native block does not run here ({small_rows.status()})")
     with torch.no_grad(), contextlib.nullcontext() if native else small_rows.disabled():
         plain = block(x, TOKENS)
@@ -83,14 +83,14 @@ def test_packed_block_equals_the_plain_block(dtype: torch.dtype, atol: float, na
 @needs_onednn
 @pytest.mark.skipif(not small_rows.attention_available(), reason=f"native attention: {small_rows.status()}")
 def test_large_bf16_batches_run_onednn_products_around_the_native_attention(monkeypatch) -> None:
-    """Beyond the fused block's scratch cap a bf16 block multiplies on oneDNN and attends natively."""
+    """Without AMX (AVX512-BF16 alone) a bf16 block multiplies on oneDNN and attends natively."""
     block = PreNormEncoderBlock(D, HEADS)
     block.load_state_dict(_torch_layer().state_dict())
     block = block.to(torch.bfloat16).eval()
     x = torch.randn(BATCH * TOKENS, D).bfloat16()
     calls = []
     attention = small_rows.attention
-    monkeypatch.setattr(small_rows, "MAX_SCRATCH_BYTES", 0)
+    monkeypatch.setattr(small_rows, "bf16_available", lambda: False)
     monkeypatch.setattr(small_rows, "attention", lambda *args: calls.append(args[1:]) or attention(*args))
     with torch.no_grad():
         plain = block(x, TOKENS)

@@ -175,20 +175,16 @@ def test_bad_inputs_name_the_shapes() -> None:
 
 
 def test_use_for_follows_the_measured_crossovers() -> None:
-    """float32 up to FLOAT32_MAX_ROWS rows; bf16 while the scratch fits; never inside ``disabled()``."""
+    """float32 up to FLOAT32_MAX_ROWS rows; bf16 at any row count where AMX runs; never inside ``disabled()``."""
     cap = small_rows.FLOAT32_MAX_ROWS
-    assert small_rows.use_for(torch.zeros(cap, 512), 2048)
-    assert not small_rows.use_for(torch.zeros(cap + 1, 512), 2048)
-    assert small_rows.scratch_bytes(512, 512, 2048) == 512 * (5 * 512 + 2048) * 4
-    # float32 qkv, residual and input rows; bf16 product inputs padded to 32 columns and one more cache line
-    assert small_rows.scratch_bytes(4, 40, 100, torch.bfloat16) == 4 * (4 * 5 * 40 + 2 * (64 + 32 + 128 + 32))
-    if small_rows.bf16_available():
-        assert small_rows.use_for(torch.zeros(512, 512, dtype=torch.bfloat16), 2048)  # 7.6 MiB
-        assert not small_rows.use_for(torch.zeros(1024, 512, dtype=torch.bfloat16), 2048)  # 15.1 MiB
-    assert not small_rows.use_for(torch.zeros(8, 512, dtype=torch.float64), 2048)
+    assert small_rows.use_for(torch.zeros(cap, 512))
+    assert not small_rows.use_for(torch.zeros(cap + 1, 512))
+    bf16 = torch.zeros(4096, 512, dtype=torch.bfloat16)
+    assert small_rows.use_for(bf16) == small_rows.bf16_available()
+    assert not small_rows.use_for(torch.zeros(8, 512, dtype=torch.float64))
     with small_rows.disabled():
-        assert not small_rows.use_for(torch.zeros(8, 512), 2048)
-    assert small_rows.use_for(torch.zeros(8, 512), 2048)
+        assert not small_rows.use_for(torch.zeros(8, 512)) and not small_rows.use_for(bf16)
+    assert small_rows.use_for(torch.zeros(8, 512))
 
 
 needs_attention = pytest.mark.skipif(
@@ -249,3 +245,18 @@ def test_the_reused_scratch_leaves_no_trace_between_blocks_and_threads(dtype: to
         worker.start()
         worker.join()
     assert len(seen) == 3 and all(torch.equal(out, expected) for out in seen)
+
+
+@pytest.mark.skipif(not small_rows.bf16_available(), reason=f"native bf16: {small_rows.status()}")
+def test_bf16_block_over_many_rows_equals_it_sample_by_sample() -> None:
+    """Beyond 512 rows the bf16 block runs in chunks of whole samples, and products with more than 512 k values
+    accumulate in chunks of k: neither changes a value. 206 samples of 5 tokens (1030 rows, three chunks), MLP
+    width 640 (FC2's k in chunks of 512 and 128)."""
+    block = _randomised_block(160, 4).to(torch.bfloat16)
+    weights, x = _weights(block), torch.randn(206 * 5, 160).bfloat16()
+    whole = small_rows.encoder_block(x, 5, weights)
+    parts = torch.cat([small_rows.encoder_block(part, 5, weights) for part in x.split(35 * 5)])
+    assert torch.equal(whole, parts)
+    with torch.no_grad():
+        fp32 = block.float()(x.float(), 5)
+    assert (whole.float() - fp32).abs().max() < 2e-2 * fp32.abs().max()

@@ -167,8 +167,8 @@ class PreNormEncoderBlock(nn.Module):
 
     Rows ``[B * N, d]`` keep every linear layer one GEMM over the whole batch. In eval mode, after
     :meth:`pack`, the CPU path runs the linear layers on pre-packed oneDNN weights with GELU and the residual adds
-    fused in, or, where that is faster (:func:`dynfly.native.small_rows.use_for`: up to batch 16 in float32, 64 in
-    bf16, of 8 tokens at the paper's size), the whole block as one native call (:mod:`dynfly.native.small_rows`,
+    fused in, or, where that is faster (:func:`dynfly.native.small_rows.use_for`: float32 up to batch 16 at the
+    paper's size, bf16 on AMX at any batch), the whole block as one native call (:mod:`dynfly.native.small_rows`,
     where it compiled). State dicts of ``nn.TransformerEncoderLayer``
     (``self_attn.in_proj_weight``, ``linear1`` ...) load.
     """
@@ -212,7 +212,7 @@ class PreNormEncoderBlock(nn.Module):
         """Rows ``x`` ``[B * N, d]`` (``N = tokens`` per sample, sample-major) -> ``[B * N, d]``."""
         rows, dim = x.shape
         packed = None if self.training else self._packed
-        if packed and small_rows.use_for(x, self.fc1.out_features):
+        if packed and small_rows.use_for(x):
             return small_rows.encoder_block(x, tokens, self._native_weights())
         qkv = packed["qkv"](self.norm1(x)) if packed else self.qkv(self.norm1(x))
         if packed and small_rows.use_attention_for(qkv):

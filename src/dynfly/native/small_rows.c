@@ -402,6 +402,8 @@ static int64_t scores_floats(int tokens) { return (tokens + 15) / 16 * 16; }
 #define TILE_BYTES 1024
 /* k blocks of 32 (32 KiB of a panel's weights) per pass over the panels, where a product has more */
 #define K_CHUNK_BLOCKS 16
+/* rows of a bf16 block per pass (rounded down to whole samples) */
+#define BF16_CHUNK_ROWS 512
 
 typedef struct {
     uint8_t palette, start_row, reserved[14];
@@ -592,21 +594,30 @@ static void zero_padding(uint16_t *rows, int M, int width) {
 }
 
 /* The block on bf16 rows x -> out [M, d] with bf16 AMX weights (dynfly_amx_ready() first); the residual stream,
- * norms, attention and GELU in float32. Returns 0, or -1 where scratch memory could not be allocated. */
+ * norms, attention and GELU in float32. Rows go through in chunks of whole samples, about BF16_CHUNK_ROWS each:
+ * a chunk's rows stay in L2 while the weights pass (at 2048 rows in one piece they would not, and the block ran
+ * 30% slower than oneDNN's products). Returns 0, or -1 where scratch memory could not be allocated. */
 int dynfly_encoder_block_bf16(const dynfly_block *blk, const uint16_t *x, uint16_t *out, int M, int tokens,
                               int threads) {
     const int d = blk->dim, hidden = blk->fc1.out;
-    const int64_t floats = (int64_t)M * 5 * d + scores_floats(tokens), halves = (int64_t)M * (bf16_stride(d) + bf16_stride(hidden));
+    const int chunk = tokens < BF16_CHUNK_ROWS ? BF16_CHUNK_ROWS / tokens * tokens : tokens;
+    const int rows = M < chunk ? M : chunk;
+    const int64_t floats = (int64_t)rows * 5 * d + scores_floats(tokens);
+    const int64_t halves = (int64_t)rows * (bf16_stride(d) + bf16_stride(hidden));
     float *scratch = thread_scratch(sizeof(float) * floats + sizeof(uint16_t) * halves);
     if (!scratch) return -1;
-    float *xf = scratch, *o = xf + (int64_t)M * d, *qkv = o + (int64_t)M * d, *scores = qkv + (int64_t)M * 3 * d;
-    uint16_t *h = (uint16_t *)(scores + scores_floats(tokens)), *f = h + (int64_t)M * bf16_stride(d);
-    zero_padding(h, M, d);
-    zero_padding(f, M, hidden);
+    float *xf = scratch, *o = xf + (int64_t)rows * d, *qkv = o + (int64_t)rows * d;
+    float *scores = qkv + (int64_t)rows * 3 * d;
+    uint16_t *h = (uint16_t *)(scores + scores_floats(tokens)), *f = h + (int64_t)rows * bf16_stride(d);
+    zero_padding(h, rows, d);
+    zero_padding(f, rows, hidden);
     const block_scratch t = {{h, 1}, {h, 1}, {f, 1}, qkv, scores};
-    widen_bf16(x, xf, (int64_t)M * d);
-    block_rows(blk, xf, o, M, tokens, threads, amx_product, t);
-    round_bf16(o, out, (int64_t)M * d);
+    for (int r = 0; r < M; r += chunk) {
+        const int m = M - r < chunk ? M - r : chunk;
+        widen_bf16(x + (int64_t)r * d, xf, (int64_t)m * d);
+        block_rows(blk, xf, o, m, tokens, threads, amx_product, t);
+        round_bf16(o, out + (int64_t)r * d, (int64_t)m * d);
+    }
     return 0;
 }
 

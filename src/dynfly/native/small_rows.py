@@ -1,8 +1,9 @@
-"""The Spline-DiT's encoder block fused in native code (``small_rows.c``), on AVX-512 CPUs, for few to moderate rows.
+"""The Spline-DiT's encoder block fused in native code (``small_rows.c``), on AVX-512 CPUs.
 
 At batch 1 the sampler runs 8 control-point tokens through each block; there a block is bound by streaming its
-weights and by the per-call overhead of the small operations between the products; up to batch 16 in float32 and
-64 in bf16 (at the paper's size) the fused block still beats PyTorch's ops on oneDNN products (:func:`use_for`).
+weights and by the per-call overhead of the small operations between the products. The fused float32 block beats
+PyTorch's ops on oneDNN products up to batch 16 (at the paper's size), the bf16 one (AMX) at every batch
+(:func:`use_for`).
 One call of :func:`encoder_block` runs a whole block on weights packed once (:class:`EncoderBlockWeights`):
 layer-norm affines folded into the following layer, attention and GELU in registers, the residual stream in float32.
 
@@ -13,9 +14,10 @@ layer-norm affines folded into the following layer, attention and GELU in regist
 
 The products are split over torch's intra-op threads (the library shares torch's OpenMP runtime). :func:`use_for`
 says where the fused block is the faster path; :func:`disabled` turns it off for side-by-side measurements.
-Larger bf16 batches run their products on oneDNN and only their attention here (:func:`attention`,
-:func:`use_attention_for`). Each thread that runs a block keeps its scratch (:func:`scratch_bytes`, in huge pages
-where the kernel allows) for its next call, and releases it when it exits.
+Where the CPU has AVX512-BF16 but no AMX, bf16 blocks run their products on oneDNN and only their attention here
+(:func:`attention`, :func:`use_attention_for`). Each thread that runs a block keeps its scratch (a few MB: the bf16
+block takes at most 512 rows at a time; in huge pages where the kernel allows) for its next call, and releases it
+when it exits.
 """
 
 from __future__ import annotations
@@ -36,11 +38,6 @@ SOURCE = "small_rows.c"
 PANEL = 32
 #: bf16 weights are padded to whole AMX tiles of 32 k values
 AMX_K = 32
-#: the block's scratch (:func:`scratch_bytes`) up to which the bf16 block is used. Measured against the oneDNN
-#: path with the native attention (6 paper-size blocks, 1 and 2 threads, ms): 128 rows 7.1 vs 7.6 (2 threads),
-#: 512 rows 25 vs 29 (2 threads) and 34-38 vs 33-35 (1 thread; 7.9 MB), 1024 rows 47-78 vs 42-91 (15.7 MB), 2048
-#: rows 108-151 vs 77-114
-MAX_SCRATCH_BYTES = 8 << 20
 #: float32 rows up to which the block is used: beyond, oneDNN's register-blocked GEMM outruns the 8-row panels
 #: (the paper-size sampler on 2 threads: batch 1 1.8x faster, batch 16 1.04x, batch 32 0.95x, batch 64 0.93x)
 FLOAT32_MAX_ROWS = 128
@@ -131,23 +128,12 @@ def status() -> str:
     return "on + bf16 AMX" if bf16_available() else "on (float32 only: no AMX-BF16)"
 
 
-def scratch_bytes(rows: int, dim: int, hidden: int, dtype: torch.dtype = torch.float32) -> int:
-    """Bytes of scratch the block uses for ``rows`` rows of width ``dim`` and MLP width ``hidden``: float32
-    intermediates, or for bf16 float32 ones beside the bf16 rows its products multiply."""
-    if dtype == torch.bfloat16:  # bf16 rows padded to 32 values, plus a cache line against L1-set conflicts
-        return rows * (4 * 5 * dim + 2 * ((-(-dim // AMX_K) + -(-hidden // AMX_K)) * AMX_K + 2 * AMX_K))
-    return 4 * rows * (5 * dim + hidden)
-
-
-def use_for(x: Tensor, hidden: int) -> bool:
-    """True where :func:`encoder_block` is the faster path for rows ``x`` ``[R, d]`` of a block with MLP width
-    ``hidden``: float32 (at most :data:`FLOAT32_MAX_ROWS` rows) or bf16 (where :func:`bf16_available`) on the CPU,
-    scratch within :data:`MAX_SCRATCH_BYTES`, not inside :func:`disabled`."""
-    if (
-        not _enabled
-        or x.device.type != "cpu"
-        or scratch_bytes(x.shape[0], x.shape[1], hidden, x.dtype) > MAX_SCRATCH_BYTES
-    ):
+def use_for(x: Tensor) -> bool:
+    """True where :func:`encoder_block` is the faster path for rows ``x`` ``[R, d]``: float32 up to
+    :data:`FLOAT32_MAX_ROWS` rows, bf16 at any count (where :func:`bf16_available`), on the CPU, not inside
+    :func:`disabled`. (bf16, 6 paper-size blocks on one thread against oneDNN's products around the native
+    attention: 512 rows 28 vs 34 ms, 1024 rows 59 vs 64, 2048 rows 99 vs 118-124.)"""
+    if not _enabled or x.device.type != "cpu":
         return False
     if x.dtype == torch.float32:
         return x.shape[0] <= FLOAT32_MAX_ROWS and available()
