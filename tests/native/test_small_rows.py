@@ -116,11 +116,12 @@ def test_bf16_block_is_at_least_as_close_to_float32_as_the_eager_bf16_block(
 
 @pytest.mark.parametrize("dtype", [torch.float32, torch.bfloat16])
 def test_results_do_not_depend_on_the_thread_count(dtype: torch.dtype) -> None:
-    """Threads split a product's column panels; each output is the same arithmetic, so results are identical."""
+    """Threads split a product's column panels and the norms and attention by samples (40 samples here, enough to
+    split); each output is the same arithmetic, so results are identical."""
     if dtype == torch.bfloat16 and not small_rows.bf16_available():
         pytest.skip(f"native bf16: {small_rows.status()}")
     block = _randomised_block(128, 4).to(dtype)
-    weights, x = _weights(block), torch.randn(16, 128).to(dtype)
+    weights, x = _weights(block), torch.randn(40 * 8, 128).to(dtype)
     threads = torch.get_num_threads()
     try:
         outs = []

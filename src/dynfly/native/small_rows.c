@@ -132,6 +132,12 @@ typedef struct {
 
 static inline operand float_rows(float *rows) { return (operand){rows, 0}; }
 
+/* `o` from row `row` on */
+static inline operand operand_rows(operand o, int width, int64_t row) {
+    return o.bf16 ? (operand){(uint16_t *)o.rows + row * bf16_stride(width), 1}
+                  : (operand){(float *)o.rows + row * width, 0};
+}
+
 /* where row `row`, column `col` of `o` (of `width` columns) lies */
 static inline void *operand_at(operand o, int width, int64_t row, int col) {
     return o.bf16 ? (void *)((uint16_t *)o.rows + row * bf16_stride(width) + col)
@@ -374,21 +380,53 @@ typedef struct {
     float *qkv, *scores;
 } block_scratch;
 
-/* out [M, d] (not x) = the block on float32 rows x [M, d], its products by `run` on `threads` threads */
+/* floats for the scores of one sample's attention */
+static int64_t scores_floats(int tokens) { return (tokens + 15) / 16 * 16; }
+
+/* threads for the norms and the attention: whole samples each, at least SAMPLES_PER_THREAD of them (a parallel
+ * region costs microseconds, a batch-1 block's norms less) */
+#define SAMPLES_PER_THREAD 4
+
+static int sample_parts(int samples, int threads) {
+    const int most = samples / SAMPLES_PER_THREAD;
+    return most < threads ? (most > 1 ? most : 1) : threads;
+}
+
+/* normalise_rows of `samples` samples of `tokens` rows, split by samples over `parts` threads */
+static void normalise_samples(const float *x, operand out, int samples, int tokens, int d, float eps, int parts) {
+#pragma omp parallel num_threads(parts) if (parts > 1)
+    {
+        const int part = omp_get_thread_num(), count = omp_get_num_threads();
+        const int64_t r0 = (int64_t)samples * part / count * tokens;
+        const int64_t r1 = (int64_t)samples * (part + 1) / count * tokens;
+        normalise_rows(x + r0 * d, operand_rows(out, d, r0), (int)(r1 - r0), d, eps);
+    }
+}
+
+/* attention over `samples` samples split over `parts` threads; `scores` has scores_floats(tokens) per thread */
+static void attention_samples(const float *qkv, operand out, int samples, int tokens, int d, int heads, float *scores,
+                              int parts) {
+#pragma omp parallel num_threads(parts) if (parts > 1)
+    {
+        const int part = omp_get_thread_num(), count = omp_get_num_threads();
+        attention(qkv, out, (int)((int64_t)samples * part / count), (int)((int64_t)samples * (part + 1) / count),
+                  tokens, d, heads, scores + part * scores_floats(tokens));
+    }
+}
+
+/* out [M, d] (not x) = the block on float32 rows x [M, d], on `threads` threads: the products by `run` split by
+ * columns, the norms and attention by samples */
 static void block_rows(const dynfly_block *blk, const float *x, float *out, int M, int tokens, int threads,
                        product run, block_scratch t) {
-    const int d = blk->dim;
-    normalise_rows(x, t.h, M, d, blk->eps1);
+    const int d = blk->dim, samples = M / tokens, parts = sample_parts(samples, threads);
+    normalise_samples(x, t.h, samples, tokens, d, blk->eps1, parts);
     run(&blk->qkv, t.h, 0, float_rows(t.qkv), M, PLAIN, threads);
-    attention(t.qkv, t.a, 0, M / tokens, tokens, d, blk->heads, t.scores);
+    attention_samples(t.qkv, t.a, samples, tokens, d, blk->heads, t.scores, parts);
     run(&blk->proj, t.a, x, float_rows(out), M, RESIDUAL, threads);
-    normalise_rows(out, t.h, M, d, blk->eps2);
+    normalise_samples(out, t.h, samples, tokens, d, blk->eps2, parts);
     run(&blk->fc1, t.h, 0, t.f, M, GELU, threads);
     run(&blk->fc2, t.f, out, float_rows(out), M, RESIDUAL, threads);
 }
-
-/* floats for the scores of one sample's attention */
-static int64_t scores_floats(int tokens) { return (tokens + 15) / 16 * 16; }
 
 #ifdef __AMX_BF16__
 /* ------------------------------------------------------------------------------------------ bf16 on AMX */
@@ -602,13 +640,13 @@ int dynfly_encoder_block_bf16(const dynfly_block *blk, const uint16_t *x, uint16
     const int d = blk->dim, hidden = blk->fc1.out;
     const int chunk = tokens < BF16_CHUNK_ROWS ? BF16_CHUNK_ROWS / tokens * tokens : tokens;
     const int rows = M < chunk ? M : chunk;
-    const int64_t floats = (int64_t)rows * 5 * d + scores_floats(tokens);
+    const int64_t floats = (int64_t)rows * 5 * d + scores_floats(tokens) * threads;
     const int64_t halves = (int64_t)rows * (bf16_stride(d) + bf16_stride(hidden));
     float *scratch = thread_scratch(sizeof(float) * floats + sizeof(uint16_t) * halves);
     if (!scratch) return -1;
     float *xf = scratch, *o = xf + (int64_t)rows * d, *qkv = o + (int64_t)rows * d;
     float *scores = qkv + (int64_t)rows * 3 * d;
-    uint16_t *h = (uint16_t *)(scores + scores_floats(tokens)), *f = h + (int64_t)rows * bf16_stride(d);
+    uint16_t *h = (uint16_t *)(scores + scores_floats(tokens) * threads), *f = h + (int64_t)rows * bf16_stride(d);
     zero_padding(h, rows, d);
     zero_padding(f, rows, hidden);
     const block_scratch t = {{h, 1}, {h, 1}, {f, 1}, qkv, scores};
@@ -660,7 +698,7 @@ void dynfly_linear_f32(const dynfly_panels *layer, const float *x, const float *
  * `threads` threads. Returns 0, or -1 where scratch memory could not be allocated (out untouched). */
 int dynfly_encoder_block_f32(const dynfly_block *blk, const float *x, float *out, int M, int tokens, int threads) {
     const int d = blk->dim, hidden = blk->fc1.out;
-    float *scratch = thread_scratch(sizeof(float) * ((int64_t)M * (5 * d + hidden) + scores_floats(tokens)));
+    float *scratch = thread_scratch(sizeof(float) * ((int64_t)M * (5 * d + hidden) + scores_floats(tokens) * threads));
     if (!scratch) return -1;
     float *h = scratch, *qkv = h + (int64_t)M * d, *a = qkv + (int64_t)M * 3 * d, *f = a + (int64_t)M * d;
     const block_scratch t = {float_rows(h), float_rows(a), float_rows(f), qkv, f + (int64_t)M * hidden};
