@@ -75,3 +75,14 @@ def test_a_compiler_without_the_amx_flags_still_gives_the_float32_kernels(fresh,
         assert build.unavailable_reason(SOURCE) is None  # the fallback loaded
     finally:
         small_rows._library.cache_clear()  # later tests load the machine's own build again
+
+
+def test_the_build_key_covers_the_source_its_headers_and_the_command() -> None:
+    command = ["cc", "-O3", "-mavx512f"]
+    key = build.build_key(b"int f(void);", {"a.h": b"#define A 1"}, command)
+    assert len(key) == 16
+    assert key == build.build_key(b"int f(void);", {"a.h": b"#define A 1"}, list(command))
+    assert key != build.build_key(b"int f(void);", {"a.h": b"#define A 2"}, command)  # a header's text
+    assert key != build.build_key(b"int f(void);", {"b.h": b"#define A 1"}, command)  # its name
+    assert key != build.build_key(b"int f(void);", {"a.h": b"#define A 1"}, [*command, "-mfma"])
+    assert key != build.build_key(b"int g(void);", {"a.h": b"#define A 1"}, command)

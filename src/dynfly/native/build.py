@@ -1,6 +1,7 @@
 """Compile a native kernel's C source on first use and load it with ``ctypes``.
 
-The shared library is built once per (source, flags, compiler) into the cache directory (``$DYNFLY_CACHE_DIR``,
+The shared library is built once per (source and the package's ``.h`` headers it may include, flags, compiler)
+into the cache directory (``$DYNFLY_CACHE_DIR``,
 else ``$XDG_CACHE_HOME/dynfly``, else ``~/.cache/dynfly``), written under a temporary name and renamed into place,
 so concurrent processes never load a half-written file. Where the CPU lacks the instruction sets a source needs,
 no C compiler is found (``$CC``, else ``cc``), compiling fails, or ``DYNFLY_NATIVE=0``, :func:`load` returns
@@ -64,13 +65,14 @@ def load(source: str, cpu_needs: tuple[str, ...], flags: tuple[str, ...]) -> cty
     compiler = shutil.which(os.environ.get("CC", "cc"))
     if compiler is None:
         return _unavailable(source, f"no C compiler ({os.environ.get('CC', 'cc')!r} not on PATH)")
-    code = resources.files("dynfly.native").joinpath(source).read_bytes()
+    package = resources.files("dynfly.native")
+    code = package.joinpath(source).read_bytes()
+    headers = {p.name: p.read_bytes() for p in package.iterdir() if p.name.endswith(".h")}
     command = [compiler, "-O3", "-shared", "-fPIC", *flags]
-    key = hashlib.sha256(code + "\0".join(command).encode()).hexdigest()[:16]
-    target = cache_dir() / f"{Path(source).stem}-{key}.so"
+    target = cache_dir() / f"{Path(source).stem}-{build_key(code, headers, command)}.so"
     if not target.exists():
         try:
-            _compile(code, command, target)
+            _compile(code, headers, command, target)
         except (OSError, subprocess.SubprocessError) as err:
             return _unavailable(source, f"compiling {source} failed: {err}")
     try:
@@ -81,11 +83,22 @@ def load(source: str, cpu_needs: tuple[str, ...], flags: tuple[str, ...]) -> cty
     return lib
 
 
-def _compile(code: bytes, command: list[str], target: Path) -> None:
+def build_key(code: bytes, headers: dict[str, bytes], command: list[str]) -> str:
+    """16 hex digits naming a build: the source, every header beside it (name and text) and the command."""
+    digest = hashlib.sha256(code)
+    for name in sorted(headers):
+        digest.update(b"\0" + name.encode() + b"\0" + headers[name])
+    digest.update("\0".join(command).encode())
+    return digest.hexdigest()[:16]
+
+
+def _compile(code: bytes, headers: dict[str, bytes], command: list[str], target: Path) -> None:
     target.parent.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(dir=target.parent) as scratch:
         src, out = Path(scratch) / "kernel.c", Path(scratch) / target.name
         src.write_bytes(code)
+        for name, text in headers.items():  # beside the source, where its #include "name" finds them
+            (Path(scratch) / name).write_bytes(text)
         done = subprocess.run(
             [*command, str(src), "-o", str(out)], capture_output=True, text=True, timeout=COMPILE_TIMEOUT_S
         )
