@@ -53,9 +53,6 @@ typedef struct {
     float *qkv, *scores;
 } block_scratch;
 
-/* floats for the scores of one sample's attention */
-static int64_t scores_floats(int tokens) { return (tokens + 15) / 16 * 16; }
-
 /* threads for the norms and the attention: whole samples each, at least SAMPLES_PER_THREAD of them (a parallel
  * region costs microseconds, a batch-1 block's norms less) */
 #define SAMPLES_PER_THREAD 4
@@ -76,14 +73,14 @@ static void normalise_samples(const float *x, operand out, int samples, int toke
     }
 }
 
-/* attention over `samples` samples split over `parts` threads; `scores` has scores_floats(tokens) per thread */
+/* attention over `samples` samples split over `parts` threads; `scores` has attention_floats(tokens) per thread */
 static void attention_samples(const float *qkv, operand out, int samples, int tokens, int d, int heads, float *scores,
                               int parts) {
 #pragma omp parallel num_threads(parts) if (parts > 1)
     {
         const int part = omp_get_thread_num(), count = omp_get_num_threads();
         attention(qkv, out, (int)((int64_t)samples * part / count), (int)((int64_t)samples * (part + 1) / count),
-                  tokens, d, heads, scores + part * scores_floats(tokens));
+                  tokens, d, heads, scores + part * attention_floats(tokens));
     }
 }
 
@@ -114,13 +111,13 @@ int dynfly_encoder_block_bf16(const dynfly_block *blk, const uint16_t *x, uint16
     const int d = blk->dim, hidden = blk->fc1.out;
     const int chunk = tokens < BF16_CHUNK_ROWS ? BF16_CHUNK_ROWS / tokens * tokens : tokens;
     const int rows = M < chunk ? M : chunk;
-    const int64_t floats = (int64_t)rows * 5 * d + scores_floats(tokens) * threads;
+    const int64_t floats = (int64_t)rows * 5 * d + attention_floats(tokens) * threads;
     const int64_t halves = (int64_t)rows * (bf16_stride(d) + bf16_stride(hidden));
     float *scratch = thread_scratch(sizeof(float) * floats + sizeof(uint16_t) * halves);
     if (!scratch) return -1;
     float *xf = scratch, *o = xf + (int64_t)rows * d, *qkv = o + (int64_t)rows * d;
     float *scores = qkv + (int64_t)rows * 3 * d;
-    uint16_t *h = (uint16_t *)(scores + scores_floats(tokens) * threads), *f = h + (int64_t)rows * bf16_stride(d);
+    uint16_t *h = (uint16_t *)(scores + attention_floats(tokens) * threads), *f = h + (int64_t)rows * bf16_stride(d);
     zero_padding(h, rows, d);
     zero_padding(f, rows, hidden);
     const block_scratch t = {{h, 1}, {h, 1}, {f, 1}, qkv, scores};
@@ -141,7 +138,7 @@ int dynfly_encoder_block_bf16(const dynfly_block *blk, const uint16_t *x, uint16
  * widened to float32 and its output rounded to bf16 once. Returns 0, or -1 without scratch memory. */
 int dynfly_attention_bf16(const uint16_t *qkv, uint16_t *out, int M, int tokens, int d, int heads, int threads) {
     const int samples = M / tokens;
-    const int64_t per_thread = (int64_t)tokens * 4 * d + scores_floats(tokens);
+    const int64_t per_thread = (int64_t)tokens * 4 * d + attention_floats(tokens);
     const int parts = threads < samples ? threads : samples > 0 ? samples : 1;
     float *scratch = malloc(sizeof(float) * per_thread * parts);
     if (!scratch) return -1;
@@ -172,7 +169,8 @@ void dynfly_linear_f32(const dynfly_panels *layer, const float *x, const float *
  * `threads` threads. Returns 0, or -1 where scratch memory could not be allocated (out untouched). */
 int dynfly_encoder_block_f32(const dynfly_block *blk, const float *x, float *out, int M, int tokens, int threads) {
     const int d = blk->dim, hidden = blk->fc1.out;
-    float *scratch = thread_scratch(sizeof(float) * ((int64_t)M * (5 * d + hidden) + scores_floats(tokens) * threads));
+    const int64_t floats = (int64_t)M * (5 * d + hidden) + attention_floats(tokens) * threads;
+    float *scratch = thread_scratch(sizeof(float) * floats);
     if (!scratch) return -1;
     float *h = scratch, *qkv = h + (int64_t)M * d, *a = qkv + (int64_t)M * 3 * d, *f = a + (int64_t)M * d;
     const block_scratch t = {float_rows(h), float_rows(a), float_rows(f), qkv, f + (int64_t)M * hidden};
