@@ -52,6 +52,13 @@ static inline void finish_row(__m512 lo, __m512 hi, const float *res, void *y, i
         lo = _mm512_add_ps(lo, _mm512_maskz_loadu_ps(m0, res));
         hi = _mm512_add_ps(hi, _mm512_maskz_loadu_ps(m1, res + 16));
     }
+#ifdef __AVX512BF16__
+    if (y_bf16) { /* both halves rounded by one instruction and written by one store */
+        const __mmask32 both = (__mmask32)m0 | (__mmask32)m1 << 16;
+        _mm512_mask_storeu_epi16(y, both, (__m512i)_mm512_cvtne2ps_pbh(hi, lo));
+        return;
+    }
+#endif
     store16(y, y_bf16, lo, m0);
-    store16(y_bf16 ? (void *)((uint16_t *)y + 16) : (void *)((float *)y + 16), y_bf16, hi, m1);
+    store16((float *)y + 16, y_bf16, hi, m1);
 }
