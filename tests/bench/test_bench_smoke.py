@@ -91,6 +91,8 @@ def test_smoke_cli_writes_every_row(tmp_path: Path, session_tmp: Path):
         "batch-16 throughput fp32",
         "batch-1 latency fp32 native blocks",
     } <= sampling
+    if "batch-1 latency bf16" in sampling:  # the CPU multiplies bf16 natively
+        assert {"batch-1 latency bf16 native blocks", "batch-16 latency bf16 native blocks"} <= sampling
     assert "JSON report" in proc.stdout
 
 

@@ -3,8 +3,9 @@
 CPU rows: batch-1 latency against ``max(weight bytes / copy bandwidth, GEMM time at the model's shapes)``
 (target ratio >= 0.67, i.e. within 1.5x of the floor) and large-batch throughput against the measured GEMM rate
 at the same shapes (target >= 0.7); fp32 always, bf16 where the CPU multiplies bf16 natively, torch.compile with
-``--compile``. At batch 1 the encoder blocks run as fused native calls (:mod:`dynfly.native.small_rows`) where the
-kernels are available; a row beside each dtype compares them with the same sampler on oneDNN's products. CUDA rows
+``--compile``. The encoder blocks run as fused native calls (:mod:`dynfly.native.small_rows`) where the kernels
+are available (float32 up to batch 16, bf16 on AMX at any batch); rows beside each dtype compare them with the same
+sampler on oneDNN's products (batch 1, and for bf16 the large batch). CUDA rows
 (where a device is present): batch-1 latency with and without the CUDA graph and bf16 large-batch throughput,
 against the issue's absolute targets (3 ms, 50k trajectories/s).
 """
@@ -113,7 +114,7 @@ def cpu_rows(head, s: BenchSettings, dtype: str) -> list[Row]:
                 details={**floor_info, "steps": s.sampler_steps, "best_ms": t1.best * 1e3},
             )
         )
-        rows.append(native_block_row(head, s, dtype))
+        rows.append(native_block_row(head, s, dtype, 1))
         big = s.large_batch
         tb = measure(_generate_fn(head, s, big), repeats=max(2, s.repeats // 2), warmup=s.warmup)
         (_, big_info), gemm = _floor(head, s, big, dtype)
@@ -129,24 +130,28 @@ def cpu_rows(head, s: BenchSettings, dtype: str) -> list[Row]:
                 details={**big_info, "achieved_gflops": gemm.flops / tb.seconds / 1e9, "batch": big},
             )
         )
+        if dtype == "bfloat16":  # float32 blocks run on oneDNN at this size anyway
+            rows.append(native_block_row(head, s, dtype, big))
     head.inference_dtype = "float32"
     return rows
 
 
-def native_block_row(head, s: BenchSettings, dtype: str) -> Row:
-    """Batch-1 latency with the fused native encoder blocks against the same sampler on oneDNN's packed products
-    (``small_rows.disabled()``), interleaved; skipped where the native kernels for ``dtype`` are not available."""
+def native_block_row(head, s: BenchSettings, dtype: str, batch: int) -> Row:
+    """Latency at ``batch`` with the fused native encoder blocks against the same sampler on oneDNN's packed
+    products (``small_rows.disabled()``), interleaved; skipped where the native kernels for ``dtype`` are not
+    available."""
     tag = DTYPE_TAGS[dtype]
-    name = f"batch-1 latency {tag} native blocks"
+    name = f"batch-{batch} latency {tag} native blocks"
     if not (small_rows.available() if dtype == "float32" else small_rows.bf16_available()):
         return skipped(SECTION, name, "ms", f"native kernels {small_rows.status()}")
-    fn = _generate_fn(head, s, 1)
+    fn = _generate_fn(head, s, batch)
 
     def onednn() -> None:
         with small_rows.disabled():
             fn()
 
-    native, packed = measure_interleaved([fn, onednn], repeats=s.repeats, warmup=s.warmup + 1)
+    repeats = s.repeats if batch == 1 else max(2, s.repeats // 2)
+    native, packed = measure_interleaved([fn, onednn], repeats=repeats, warmup=s.warmup + 1)
     details = {"native_best_ms": native.best * 1e3, "onednn_best_ms": packed.best * 1e3}
     return latency_row(SECTION, name, native.seconds, "oneDNN blocks", packed.seconds, None, details=details)
 
