@@ -91,7 +91,7 @@ def _floor(head, s: BenchSettings, batch: int, dtype: str):
     weight_bytes = sum(g.weight_bytes for g in gemms)
     per_sample_weights = sum(p.numel() * p.element_size() for p in params)
     bandwidth = copy_bandwidth(max(per_sample_weights, 1 << 20), repeats=s.repeats)
-    floor = gemm_floor(gemms, repeats=max(2, s.repeats // 2))
+    floor = gemm_floor(gemms, repeats=s.repeats)
     return roofline_floor(weight_bytes, bandwidth, floor), floor
 
 
@@ -116,7 +116,8 @@ def cpu_rows(head, s: BenchSettings, dtype: str) -> list[Row]:
         )
         rows.append(native_block_row(head, s, dtype, 1))
         big = s.large_batch
-        tb = measure(_generate_fn(head, s, big), repeats=max(2, s.repeats // 2), warmup=s.warmup)
+        # a median of all the repeats: on a shared machine one slow sample among two would set the figure
+        tb = measure(_generate_fn(head, s, big), repeats=s.repeats, warmup=s.warmup)
         (_, big_info), gemm = _floor(head, s, big, dtype)
         rows.append(
             speedup_row(
@@ -150,8 +151,7 @@ def native_block_row(head, s: BenchSettings, dtype: str, batch: int) -> Row:
         with small_rows.disabled():
             fn()
 
-    repeats = s.repeats if batch == 1 else max(2, s.repeats // 2)
-    native, packed = measure_interleaved([fn, onednn], repeats=repeats, warmup=s.warmup + 1)
+    native, packed = measure_interleaved([fn, onednn], repeats=s.repeats, warmup=s.warmup + 1)
     details = {"native_best_ms": native.best * 1e3, "onednn_best_ms": packed.best * 1e3}
     return latency_row(SECTION, name, native.seconds, "oneDNN blocks", packed.seconds, None, details=details)
 
