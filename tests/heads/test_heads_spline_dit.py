@@ -132,10 +132,10 @@ def test_bf16_few_rows_run_the_native_amx_blocks_and_stay_close_to_fp32(monkeypa
     fp32 = head.generate_eager(intent, noise=noise)
     head.inference_dtype = "bfloat16"
     calls = []
-    fused = small_rows.encoder_block
-    monkeypatch.setattr(small_rows, "encoder_block", lambda *a: calls.append(a[0].dtype) or fused(*a))
+    fused = small_rows.encoder_stack
+    monkeypatch.setattr(small_rows, "encoder_stack", lambda *a: calls.append(a[0].dtype) or fused(*a))
     bf16 = head.generate(intent, noise=noise)
-    assert calls == [torch.bfloat16] * (TINY["depth"] * head.steps)
+    assert calls == [torch.bfloat16] * head.steps  # all the blocks in one call per step
     scale = fp32.abs().max().item()
     assert 0 < (bf16 - fp32).abs().max().item() < BF16_RTOL * scale
 
@@ -143,15 +143,15 @@ def test_bf16_few_rows_run_the_native_amx_blocks_and_stay_close_to_fp32(monkeypa
 @pytest.mark.skipif(not small_rows.available(), reason=f"native kernels {small_rows.status()}")
 @pytest.mark.parametrize("batch", [1, 4])
 def test_few_rows_run_the_native_blocks_and_equal_the_eager_sampler(batch: int, monkeypatch) -> None:
-    """Where it is the faster path (``small_rows.use_for``) every encoder block is one native call; the
+    """Where it is the faster path (``small_rows.use_for``) the encoder blocks are one native call per step; the
     trajectories equal the eager sampler's, and the oneDNN path's, within the fast path's tolerance."""
     head = _randomised(SplineDiTHead(CONTEXT_DIM, HORIZON, **TINY))
     intent, noise = _intent(batch=batch), _noise(batch=batch)
     calls = []
-    fused = small_rows.encoder_block
-    monkeypatch.setattr(small_rows, "encoder_block", lambda *a: calls.append(a[0].shape) or fused(*a))
+    fused = small_rows.encoder_stack
+    monkeypatch.setattr(small_rows, "encoder_stack", lambda *a: calls.append(a[0].shape) or fused(*a))
     fast = head.generate(intent, noise=noise)
-    assert calls == [(batch * 8, TINY["hidden_dim"])] * (TINY["depth"] * head.steps)
+    assert calls == [(batch * 8, TINY["hidden_dim"])] * head.steps
     eager = head.generate_eager(intent, noise=noise)
     assert eager.abs().max() > 0.5
     torch.testing.assert_close(fast, eager, atol=FAST_ATOL, rtol=0)

@@ -261,3 +261,45 @@ def test_bf16_block_over_many_rows_equals_it_sample_by_sample() -> None:
     with torch.no_grad():
         fp32 = block.float()(x.float(), 5)
     assert (whole.float() - fp32).abs().max() < 2e-2 * fp32.abs().max()
+
+
+@pytest.mark.parametrize("count", [1, 2, 3])
+def test_a_float32_stack_equals_its_blocks_one_after_another(count: int) -> None:
+    """One native call for several blocks (ping-ponging between two buffers) is the blocks' calls in turn."""
+    blocks = [_randomised_block(48, 4, seed=i) for i in range(count)]
+    weights = [_weights(block) for block in blocks]
+    x = torch.randn(6 * 5, 48)
+    expected = x
+    for w in weights:
+        expected = small_rows.encoder_block(expected, 5, w)
+    assert torch.equal(small_rows.encoder_stack(x, 5, small_rows.EncoderStack(tuple(weights))), expected)
+
+
+@pytest.mark.skipif(not small_rows.bf16_available(), reason=f"native bf16: {small_rows.status()}")
+def test_a_bf16_stack_keeps_the_residual_stream_in_float32_between_blocks() -> None:
+    """One block: the same as encoder_block. Three: closer to float32 than three bf16 calls, which round the
+    stream to bf16 after each block."""
+    blocks = [_randomised_block(64, 4, seed=i) for i in range(3)]
+    x = torch.randn(10 * 8, 64)
+    with torch.no_grad():
+        fp32 = x
+        for block in blocks:
+            fp32 = block(fp32, 8)
+    weights = [_weights(block.to(torch.bfloat16)) for block in blocks]
+    one = small_rows.encoder_stack(x.bfloat16(), 8, small_rows.EncoderStack(tuple(weights[:1])))
+    assert torch.equal(one, small_rows.encoder_block(x.bfloat16(), 8, weights[0]))
+    stacked = small_rows.encoder_stack(x.bfloat16(), 8, small_rows.EncoderStack(tuple(weights)))
+    chained = x.bfloat16()
+    for w in weights:
+        chained = small_rows.encoder_block(chained, 8, w)
+    stack_error = (stacked.float() - fp32).abs().max()
+    assert 0 < stack_error < (chained.float() - fp32).abs().max()
+
+
+def test_a_stack_of_blocks_of_other_widths_is_refused() -> None:
+    with pytest.raises(
+        ValueError, match=r"block 1 is torch\.float32 of width 32 and MLP width 128; block 0 is"
+    ):
+        small_rows.EncoderStack((_weights(_randomised_block(48, 4)), _weights(_randomised_block(32, 4))))
+    with pytest.raises(ValueError, match="at least one block"):
+        small_rows.EncoderStack(())

@@ -202,7 +202,13 @@ class PreNormEncoderBlock(nn.Module):
         }
         self._native = None
 
-    def _native_weights(self) -> small_rows.EncoderBlockWeights:
+    @property
+    def is_packed(self) -> bool:
+        """Whether :meth:`pack` has snapshot the layers (eval-mode CPU forwards then use the packs)."""
+        return self._packed is not None
+
+    def native_weights(self) -> small_rows.EncoderBlockWeights:
+        """The block's weights packed for :mod:`dynfly.native.small_rows` (snapshot on first use)."""
         if self._native is None:
             layers = (self.norm1, self.qkv, self.proj, self.norm2, self.fc1, self.fc2)
             self._native = small_rows.EncoderBlockWeights.pack(*layers, heads=self.heads)
@@ -213,7 +219,7 @@ class PreNormEncoderBlock(nn.Module):
         rows, dim = x.shape
         packed = None if self.training else self._packed
         if packed and small_rows.use_for(x):
-            return small_rows.encoder_block(x, tokens, self._native_weights())
+            return small_rows.encoder_block(x, tokens, self.native_weights())
         qkv = packed["qkv"](self.norm1(x)) if packed else self.qkv(self.norm1(x))
         if packed and small_rows.use_attention_for(qkv):
             attn = small_rows.attention(qkv, tokens, self.heads)

@@ -24,6 +24,7 @@ import torch.nn.functional as F
 from torch import Tensor, nn
 
 from dynfly.heads.layers import AdaLNZeroBlock, PreNormEncoderBlock, modulate, timestep_embedding
+from dynfly.native import small_rows
 
 #: conditioning modes of :class:`SplineDiT`.
 CONDITIONINGS: tuple[str, ...] = ("add", "adaln")
@@ -79,6 +80,7 @@ class SplineDiT(nn.Module):
         self.out = nn.Linear(d, 3)
         nn.init.zeros_(self.out.weight)
         nn.init.zeros_(self.out.bias)
+        self._stack: small_rows.EncoderStack | None = None
 
     @property
     def dtype(self) -> torch.dtype:
@@ -116,15 +118,24 @@ class SplineDiT(nn.Module):
         tokens = self.w_in(x.to(self.w_in.weight.dtype)) + self.pos
         if self.conditioning == "add":
             batch, n, d = tokens.shape
-            rows = (tokens + cond.unsqueeze(1)).reshape(batch * n, d).to(self.dtype)
-            for blk in self.blocks:
-                rows = blk(rows, n)
+            rows = self._encoder((tokens + cond.unsqueeze(1)).reshape(batch * n, d).to(self.dtype), n)
             return self.out(self.final_norm(rows.to(self.out.weight.dtype))).view(batch, n, -1)
         width = 6 * self.hidden_dim
         for i, blk in enumerate(self.blocks):
             tokens = blk(tokens, cond[..., i * width : (i + 1) * width])
         shift, scale = cond[..., self.depth * width :].chunk(2, dim=-1)
         return self.out(modulate(self.final_norm(tokens), shift, scale))
+
+    def _encoder(self, rows: Tensor, tokens: int) -> Tensor:
+        """The "add" blocks over rows ``[B * N, d]``: all of them in one native call where packed blocks would run
+        natively one by one (:func:`dynfly.native.small_rows.use_for`), else block by block."""
+        if not self.training and self.blocks[0].is_packed and small_rows.use_for(rows):
+            if self._stack is None:
+                self._stack = small_rows.EncoderStack(tuple(blk.native_weights() for blk in self.blocks))
+            return small_rows.encoder_stack(rows, tokens, self._stack)
+        for blk in self.blocks:
+            rows = blk(rows, tokens)
+        return rows
 
     def pack(self) -> SplineDiT:
         """Pre-pack the encoder blocks' linear layers for CPU inference (``conditioning="add"``; see
@@ -133,11 +144,21 @@ class SplineDiT(nn.Module):
         bf16 CPU kernels take 40-100 us for them per call at 8 tokens, a tenth of a batch-1 sampling step, float32
         ones 4-10 us. Returns ``self``."""
         if self.conditioning == "add":
+            self._stack = None
             for blk in self.blocks:
                 blk.pack(rows_hint=self.n_ctrl)
             for layer in (self.w_in, self.final_norm, self.out):
                 layer.float()
         return self
+
+    def _apply(self, fn, recurse: bool = True) -> nn.Module:
+        self._stack = None  # a snapshot of the old device / dtype (the blocks drop theirs)
+        return super()._apply(fn, recurse)
+
+    def __getstate__(self) -> dict:
+        state = self.__dict__.copy()
+        state["_stack"] = None
+        return state
 
     def _load_from_state_dict(self, state_dict, prefix, *args, **kwargs) -> None:
         legacy = prefix + "encoder.layers."

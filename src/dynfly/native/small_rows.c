@@ -102,13 +102,14 @@ static void block_rows(const dynfly_block *blk, const float *x, float *out, int 
 /* 1 where this process may use AMX tiles (asked of the kernel once), else 0 */
 int dynfly_amx_ready(void) { return syscall(SYS_arch_prctl, ARCH_REQ_XCOMP_PERM, XFEATURE_XTILEDATA) == 0; }
 
-/* The block on bf16 rows x -> out [M, d] with bf16 AMX weights (dynfly_amx_ready() first); the residual stream,
- * norms, attention and GELU in float32. Rows go through in chunks of whole samples, about BF16_CHUNK_ROWS each:
- * a chunk's rows stay in L2 while the weights pass (at 2048 rows in one piece they would not, and the block ran
- * 30% slower than oneDNN's products). Returns 0, or -1 where scratch memory could not be allocated. */
-int dynfly_encoder_block_bf16(const dynfly_block *blk, const uint16_t *x, uint16_t *out, int M, int tokens,
-                              int threads) {
-    const int d = blk->dim, hidden = blk->fc1.out;
+/* out [M, d] = the `count` blocks (of one width and MLP width) applied in turn to bf16 rows x [M, d], with bf16 AMX
+ * weights (dynfly_amx_ready() first); the residual stream stays float32 from the first block to the last, and
+ * norms, attention and GELU run in float32. Rows go through in chunks of whole samples, about BF16_CHUNK_ROWS each:
+ * a chunk's rows stay in L2 while the weights pass (at 2048 rows in one piece they would not, and a block ran 30%
+ * slower than oneDNN's products). Returns 0, or -1 where scratch memory could not be allocated. */
+int dynfly_encoder_stack_bf16(const dynfly_block *blocks, int count, const uint16_t *x, uint16_t *out, int M,
+                              int tokens, int threads) {
+    const int d = blocks[0].dim, hidden = blocks[0].fc1.out;
     const int chunk = tokens < BF16_CHUNK_ROWS ? BF16_CHUNK_ROWS / tokens * tokens : tokens;
     const int rows = M < chunk ? M : chunk;
     const int64_t floats = (int64_t)rows * 5 * d + attention_floats(tokens) * threads;
@@ -123,11 +124,23 @@ int dynfly_encoder_block_bf16(const dynfly_block *blk, const uint16_t *x, uint16
     const block_scratch t = {{h, 1}, {h, 1}, {f, 1}, qkv, scores};
     for (int r = 0; r < M; r += chunk) {
         const int m = M - r < chunk ? M - r : chunk;
-        widen_bf16(x + (int64_t)r * d, xf, (int64_t)m * d);
-        block_rows(blk, xf, o, m, tokens, threads, amx_product, t);
-        round_bf16(o, out + (int64_t)r * d, (int64_t)m * d);
+        float *in = xf, *result = o;
+        widen_bf16(x + (int64_t)r * d, in, (int64_t)m * d);
+        for (int b = 0; b < count; b++) {
+            block_rows(&blocks[b], in, result, m, tokens, threads, amx_product, t);
+            float *done = result;
+            result = in;
+            in = done;
+        }
+        round_bf16(in, out + (int64_t)r * d, (int64_t)m * d);
     }
     return 0;
+}
+
+/* out [M, d] = one bf16 block on rows x (dynfly_encoder_stack_bf16 of one block) */
+int dynfly_encoder_block_bf16(const dynfly_block *blk, const uint16_t *x, uint16_t *out, int M, int tokens,
+                              int threads) {
+    return dynfly_encoder_stack_bf16(blk, 1, x, out, M, tokens, threads);
 }
 
 /* ------------------------------------------------------------------------ bf16 between oneDNN products */
@@ -165,15 +178,28 @@ void dynfly_linear_f32(const dynfly_panels *layer, const float *x, const float *
     linear(layer, x, res, y, M, res ? RESIDUAL : gelu ? GELU : PLAIN, threads);
 }
 
-/* out [M, d] = the block applied to rows x [M, d] (`tokens` rows per sample, sample-major), its products on
- * `threads` threads. Returns 0, or -1 where scratch memory could not be allocated (out untouched). */
-int dynfly_encoder_block_f32(const dynfly_block *blk, const float *x, float *out, int M, int tokens, int threads) {
-    const int d = blk->dim, hidden = blk->fc1.out;
-    const int64_t floats = (int64_t)M * (5 * d + hidden) + attention_floats(tokens) * threads;
+/* out [M, d] = the `count` blocks (of one width and MLP width) applied in turn to rows x [M, d] (`tokens` rows per
+ * sample, sample-major), their products on `threads` threads. Returns 0, or -1 where scratch memory could not be
+ * allocated (out untouched). */
+int dynfly_encoder_stack_f32(const dynfly_block *blocks, int count, const float *x, float *out, int M, int tokens,
+                             int threads) {
+    const int d = blocks[0].dim, hidden = blocks[0].fc1.out;
+    const int64_t floats = (int64_t)M * (6 * d + hidden) + attention_floats(tokens) * threads;
     float *scratch = thread_scratch(sizeof(float) * floats);
     if (!scratch) return -1;
     float *h = scratch, *qkv = h + (int64_t)M * d, *a = qkv + (int64_t)M * 3 * d, *f = a + (int64_t)M * d;
-    const block_scratch t = {float_rows(h), float_rows(a), float_rows(f), qkv, f + (int64_t)M * hidden};
-    block_rows(blk, x, out, M, tokens, threads, float32_product, t);
+    float *between = f + (int64_t)M * hidden, *scores = between + (int64_t)M * d;
+    const block_scratch t = {float_rows(h), float_rows(a), float_rows(f), qkv, scores};
+    const float *in = x;
+    for (int b = 0; b < count; b++) { /* ping-pong so that the last block writes `out` */
+        float *result = (count - 1 - b) % 2 == 0 ? out : between;
+        block_rows(&blocks[b], in, result, M, tokens, threads, float32_product, t);
+        in = result;
+    }
     return 0;
+}
+
+/* out [M, d] = one block on rows x (dynfly_encoder_stack_f32 of one block) */
+int dynfly_encoder_block_f32(const dynfly_block *blk, const float *x, float *out, int M, int tokens, int threads) {
+    return dynfly_encoder_stack_f32(blk, 1, x, out, M, tokens, threads);
 }

@@ -80,16 +80,16 @@ def _library() -> ctypes.CDLL | None:
     if lib is None:  # no AMX, or a compiler that does not know its flags: the float32 kernels alone
         lib = load(SOURCE, ("avx512f",), _BASE_FLAGS)
     if lib is not None:
-        block_args = [ctypes.POINTER(_Block)] + [ctypes.c_void_p] * 2 + [ctypes.c_int] * 3
+        stack_args = [ctypes.POINTER(_Block), ctypes.c_int] + [ctypes.c_void_p] * 2 + [ctypes.c_int] * 3
         lib.dynfly_linear_f32.argtypes = (
             [ctypes.POINTER(_Panels)] + [ctypes.c_void_p] * 3 + [ctypes.c_int] * 3
         )
         lib.dynfly_linear_f32.restype = None
-        lib.dynfly_encoder_block_f32.argtypes = block_args
-        lib.dynfly_encoder_block_f32.restype = ctypes.c_int
-        if hasattr(lib, "dynfly_encoder_block_bf16"):
-            lib.dynfly_encoder_block_bf16.argtypes = block_args
-            lib.dynfly_encoder_block_bf16.restype = ctypes.c_int
+        lib.dynfly_encoder_stack_f32.argtypes = stack_args
+        lib.dynfly_encoder_stack_f32.restype = ctypes.c_int
+        if hasattr(lib, "dynfly_encoder_stack_bf16"):
+            lib.dynfly_encoder_stack_bf16.argtypes = stack_args
+            lib.dynfly_encoder_stack_bf16.restype = ctypes.c_int
             lib.dynfly_amx_ready.restype = ctypes.c_int
             lib.dynfly_attention_bf16.argtypes = [ctypes.c_void_p] * 2 + [ctypes.c_int] * 5
             lib.dynfly_attention_bf16.restype = ctypes.c_int
@@ -105,7 +105,7 @@ def available() -> bool:
 def bf16_available() -> bool:
     """True where the bf16 block runs: the library built with AMX and the kernel lets this process use the tiles."""
     lib = _library()
-    return lib is not None and hasattr(lib, "dynfly_encoder_block_bf16") and bool(lib.dynfly_amx_ready())
+    return lib is not None and hasattr(lib, "dynfly_encoder_stack_bf16") and bool(lib.dynfly_amx_ready())
 
 
 def attention_available() -> bool:
@@ -296,27 +296,62 @@ def linear(x: Tensor, weight: PanelWeight, residual: Tensor | None = None, gelu:
     return out
 
 
+@dataclass(frozen=True)
+class EncoderStack:
+    """Blocks of one width, MLP width and dtype, run in turn by one :func:`encoder_stack` call (the Spline-DiT's
+    ``depth`` blocks: one native call per sampler step instead of one per block)."""
+
+    blocks: tuple[EncoderBlockWeights, ...]
+    structs: ctypes.Array = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        if not self.blocks:
+            raise ValueError("EncoderStack: at least one block")
+        first = self.blocks[0]
+        shape = (first.dtype, first.proj.out_features, first.fc1.out_features)
+        for i, block in enumerate(self.blocks):
+            if (block.dtype, block.proj.out_features, block.fc1.out_features) != shape:
+                raise ValueError(
+                    f"EncoderStack: block {i} is {block.dtype} of width {block.proj.out_features} and MLP width "
+                    f"{block.fc1.out_features}; block 0 is {shape[0]} of {shape[1]} and {shape[2]}"
+                )
+        structs = (_Block * len(self.blocks))(*(block.struct for block in self.blocks))
+        object.__setattr__(self, "structs", structs)
+
+    @property
+    def dtype(self) -> torch.dtype:
+        return self.blocks[0].dtype
+
+    @property
+    def dim(self) -> int:
+        return self.blocks[0].proj.out_features
+
+
 def encoder_block(x: Tensor, tokens: int, weights: EncoderBlockWeights) -> Tensor:
     """The block applied to rows ``x`` ``[B * tokens, d]`` (sample-major, the weights' dtype) -> ``[B * tokens, d]``."""
+    return _run(
+        x, tokens, ctypes.byref(weights.struct), 1, weights.dtype, weights.proj.out_features, "encoder_block"
+    )
+
+
+def encoder_stack(x: Tensor, tokens: int, stack: EncoderStack) -> Tensor:
+    """The stack's blocks applied in turn to rows ``x`` ``[B * tokens, d]`` -> ``[B * tokens, d]``, in one call. In
+    float32 the same as :func:`encoder_block` block after block; in bf16 the residual stream stays float32 between
+    the blocks too (the per-block calls round it to bf16 after each)."""
+    return _run(x, tokens, stack.structs, len(stack.blocks), stack.dtype, stack.dim, "encoder_stack")
+
+
+def _run(x: Tensor, tokens: int, blocks, count: int, dtype: torch.dtype, dim: int, what: str) -> Tensor:
     lib = _lib_or_raise()
-    x = _rows(x, weights.proj.out_features, weights.dtype, "small_rows.encoder_block")
+    x = _rows(x, dim, dtype, f"small_rows.{what}")
     if x.shape[0] % tokens:
-        raise ValueError(
-            f"small_rows.encoder_block: {x.shape[0]} rows are not whole samples of {tokens} tokens"
-        )
+        raise ValueError(f"small_rows.{what}: {x.shape[0]} rows are not whole samples of {tokens} tokens")
     if x.dtype == torch.bfloat16 and not bf16_available():
-        raise RuntimeError(f"small_rows.encoder_block: bf16 needs AMX-BF16 ({status()})")
-    run = lib.dynfly_encoder_block_f32 if x.dtype == torch.float32 else lib.dynfly_encoder_block_bf16
+        raise RuntimeError(f"small_rows.{what}: bf16 needs AMX-BF16 ({status()})")
+    run = lib.dynfly_encoder_stack_f32 if x.dtype == torch.float32 else lib.dynfly_encoder_stack_bf16
     out = torch.empty_like(x)
-    if run(
-        ctypes.byref(weights.struct),
-        x.data_ptr(),
-        out.data_ptr(),
-        x.shape[0],
-        tokens,
-        torch.get_num_threads(),
-    ):
-        raise MemoryError("small_rows.encoder_block: no scratch memory for the block")
+    if run(blocks, count, x.data_ptr(), out.data_ptr(), x.shape[0], tokens, torch.get_num_threads()):
+        raise MemoryError(f"small_rows.{what}: no scratch memory for the blocks")
     return out
 
 
