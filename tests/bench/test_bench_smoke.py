@@ -15,6 +15,7 @@ from pathlib import Path
 import pytest
 
 from dynfly.bench.__main__ import OPT_IN, SECTIONS, run_sections, selected_sections
+from dynfly.bench.closed_loop import LOOP_REPEATS_FACTOR
 from dynfly.bench.settings import BenchSettings
 
 SKIP_REASONS = ("no CUDA device", "opt-in: pass --compile", "the CPU has no native bf16")
@@ -93,6 +94,9 @@ def test_smoke_cli_writes_every_row(tmp_path: Path, session_tmp: Path):
     } <= sampling
     if "batch-1 latency bf16" in sampling:  # the CPU multiplies bf16 natively
         assert {"batch-1 latency bf16 native blocks", "batch-16 latency bf16 native blocks"} <= sampling
+    loop = {r["name"]: r["details"]["repeats"] for r in data["rows"] if r["section"] == "5 closed loop"}
+    smoke = BenchSettings.smoke_run().repeats
+    assert sorted(loop.values()) == [smoke, smoke * LOOP_REPEATS_FACTOR], loop  # the loop alone: more samples
     assert "JSON report" in proc.stdout
 
 

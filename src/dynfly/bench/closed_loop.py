@@ -8,7 +8,8 @@ steps; the tiny ``debug=fast`` sizes under ``--smoke``) on every batch, as a rea
 expert's waypoints nudged by 1% of its output, so every episode lasts as long as a competent policy's whatever the
 (untrained) weights. A second row flies the expert policy alone, which measures the loop itself (rendering,
 observation assembly, flight, bookkeeping) without the model. Rates are medians over repeated rollouts after a
-warm-up one, the two sides' rollouts interleaved. Target: lockstep >= 20x per episode-step.
+warm-up one (the loop alone :data:`LOOP_REPEATS_FACTOR` times as many), the two sides' rollouts interleaved.
+Target: lockstep >= 20x per episode-step.
 """
 
 from __future__ import annotations
@@ -21,6 +22,9 @@ from dynfly.bench.timing import measure_interleaved
 
 SECTION = "5 closed loop"
 TARGET = 20.0
+#: the loop alone takes a tenth of a second per pair of rollouts: it gets this many times the samples of the other
+#: sections (a steadier median; one slow single-episode sample moved its ratio by a fifth on a shared machine)
+LOOP_REPEATS_FACTOR = 3
 
 
 class NudgedExpertPolicy:
@@ -70,12 +74,12 @@ def run(s: BenchSettings) -> list[Row]:
     single = pool[: s.single_episodes]
     from dynfly.sim.policies import ExpertPolicy
 
-    policies = {
-        "the loop (expert policy)": ExpertPolicy(),
-        "with the base_dyn model": NudgedExpertPolicy(s.smoke),
+    policies = {  # label: (policy, repeats)
+        "the loop (expert policy)": (ExpertPolicy(), s.repeats * LOOP_REPEATS_FACTOR),
+        "with the base_dyn model": (NudgedExpertPolicy(s.smoke), s.repeats),
     }
     rows = []
-    for label, policy in policies.items():
+    for label, (policy, repeats) in policies.items():
         steps: dict[str, int] = {}
         # interleaved, one rollout each per sample: a change in the machine's load falls on both sides alike
         t_single, t_lock = measure_interleaved(
@@ -83,7 +87,7 @@ def run(s: BenchSettings) -> list[Row]:
                 _rollout_fn(world, policy, single, 1, s, steps, "single"),
                 _rollout_fn(world, policy, lockstep, s.lockstep_episodes, s, steps, "lockstep"),
             ],
-            repeats=s.repeats,
+            repeats=repeats,
         )
         rate_single, steps_single = steps["single"] / t_single.seconds, steps["single"]
         rate_lock, steps_lock = steps["lockstep"] / t_lock.seconds, steps["lockstep"]
@@ -102,6 +106,7 @@ def run(s: BenchSettings) -> list[Row]:
                     "single_episode_steps": steps_single,
                     "max_steps": s.rollout_max_steps,
                     "distinct_episodes": len(pool),
+                    "repeats": repeats,
                 },
             )
         )
