@@ -7,9 +7,11 @@ import pytest
 
 from dynfly.data import schema
 from dynfly.geometry import quat_to_matrix, yaw_to_quat
+from dynfly.sim import render
 from dynfly.sim.city import generate_city
 from dynfly.sim.raycast import GROUND, MISS, cast_rays
 from dynfly.sim.render import (
+    LABEL_SHIFT,
     MIN_POSES_PER_THREAD,
     TILE_RAYS,
     TILE_SIDE,
@@ -17,6 +19,7 @@ from dynfly.sim.render import (
     camera_rays,
     depth_to_uint8,
     ray_tiles,
+    tile_row_words,
 )
 
 FRONT, REAR, LEFT, RIGHT, DOWN = range(5)
@@ -131,8 +134,6 @@ def test_rendering_works_in_a_process_forked_after_rendering():
 
 @pytest.mark.parametrize("threads", [2, 3])
 def test_threads_share_the_poses_and_render_the_same_views(threads, monkeypatch):
-    from dynfly.sim import render
-
     parts = []
     kernel = render._render_kernel
     monkeypatch.setattr(
@@ -269,3 +270,40 @@ def test_ray_tiles_cover_every_pixel_in_tiles_of_16(resolution):
         assert len(set(tile.tolist())) == min(TILE_SIDE, resolution - (t // blocks) * TILE_SIDE) * min(
             TILE_SIDE, resolution - (t % blocks) * TILE_SIDE
         )
+
+
+@pytest.mark.parametrize("resolution", [4, 8, 16])
+def test_every_class_value_survives_the_hit_labels(resolution):
+    # classes 0..255 over many rows: the label packs row << LABEL_SHIFT | class into int32
+    city = generate_city("T", 200.0, [resolution, 11])
+    classes = np.random.default_rng(resolution).integers(0, 256, len(city.boxes)).astype(np.uint8)
+    classes[-1], classes[0] = 255, 0
+    pos, quat = _random_poses(np.random.default_rng(resolution + 1), city, 24)
+    renderer = Renderer(resolution)
+    views = renderer.render(pos, quat, city.boxes, classes)
+    depth_u8, semantic_u8 = renderer.uint8_views(len(pos))
+    renderer.render_uint8(pos, quat, city.boxes, classes, depth_u8, semantic_u8, np.arange(len(pos)))
+    seen = set()
+    for p in range(len(pos)):
+        _, semantic, hit = _unculled_views(renderer, pos[p], quat[p], city.boxes, classes)
+        np.testing.assert_array_equal(views.semantic[p].reshape(5, -1), semantic, err_msg=f"pose {p}")
+        np.testing.assert_array_equal(views.hit[p].reshape(5, -1), hit, err_msg=f"pose {p}")
+        seen |= set(semantic[hit >= 0].tolist())
+    np.testing.assert_array_equal(semantic_u8, views.semantic)  # the word-wise uint8 path
+    assert len(seen) >= 10 and max(seen) >= 128  # many classes seen, high ones too
+
+
+def test_tile_row_words_are_the_tile_rows_in_row_major_pixels():
+    for resolution in (4, 8, 16):
+        words, order = tile_row_words(resolution), ray_tiles(resolution)
+        # word i holds rays 4i..4i+3 of the tile order: four consecutive row-major pixels starting at 4 words[i]
+        np.testing.assert_array_equal(order.reshape(-1, TILE_SIDE), 4 * words[:, None] + np.arange(4))
+    assert tile_row_words(6).size == 0 and tile_row_words(1).size == 0  # partial tiles: pixel by pixel
+
+
+def test_too_many_boxes_for_the_labels_is_a_clear_error(monkeypatch):
+    monkeypatch.setattr(render, "MAX_BOXES", 3)
+    city = generate_city("T", 200.0, [1, 3])
+    with pytest.raises(ValueError, match=f"{len(city.boxes)} boxes, at most 3"):
+        Renderer(4).render(np.zeros((1, 3)), yaw_to_quat(np.zeros(1)), city.boxes, city.semantic)
+    assert render.MAX_BOXES == 3 and (1 << (31 - LABEL_SHIFT)) > 1_000_000

@@ -18,7 +18,9 @@ with nothing within that range has depth ``DEPTH_MAX`` and class ``SEMANTIC_NONE
 Each view's rays are cast in tiles of 4 x 4 pixels, each tile against only the boxes whose bounding sphere can
 reach one of its rays (culled per pose by distance, per view by frustum, per tile by the rays' slopes). The
 culling is conservative and the slab tests are those of :func:`~dynfly.sim.raycast.cast_rays` in the same box
-order, so every pixel is the one an unculled cast over all the boxes gives.
+order, so every pixel is the one an unculled cast over all the boxes gives. A ray's hit carries its box's row and
+class in one int32 label, so the uint8 views are finished in tile order (vectorised) and written four pixels (one
+tile row) at a time.
 """
 
 from __future__ import annotations
@@ -31,7 +33,7 @@ import torch
 from dynfly.compiled import njit_cached, split_over_threads
 from dynfly.data import schema
 from dynfly.geometry import quat_to_matrix
-from dynfly.sim.raycast import GROUND_SLOT, MISS, NO_SLOT, ground_first, slab_update
+from dynfly.sim.raycast import GROUND_SLOT, MISS, ground_first, slab_update
 
 SEMANTIC_GROUND, SEMANTIC_NONE = (
     schema.SEMANTIC_GROUND,
@@ -40,6 +42,11 @@ SEMANTIC_GROUND, SEMANTIC_NONE = (
 _DEPTH_MAX, _DEPTH_UINT8_SCALE = schema.DEPTH_MAX, schema.DEPTH_UINT8_SCALE
 TILE_SIDE = 4
 TILE_RAYS = TILE_SIDE * TILE_SIDE
+#: a ray's hit label is ``box row << LABEL_SHIFT | box class``: the class is read without a table lookup
+LABEL_SHIFT = 8
+MAX_BOXES = 1 << (31 - LABEL_SHIFT)  # labels are int32
+_CLASS_MASK = (1 << LABEL_SHIFT) - 1
+_PIXELS_PER_WORD = 4  # uint8 pixels per uint32: a tile row of TILE_SIDE pixels is written as one word
 _CULL_SLACK = 0.02  # metres added to bounding spheres before culling, far above float32 rounding
 #: poses a render thread takes at least: at the embedded 16 x 16 (~10 us a pose) two threads are even with one at
 #: ~48 poses on the 2-core development machine (waking a worker costs ~0.2 ms there), 1.4x faster at 64, 1.7x at 256
@@ -87,6 +94,15 @@ def ray_tiles(resolution: int) -> np.ndarray:
             pixels = (np.arange(r0, r1)[:, None] * resolution + np.arange(c0, c1)[None]).ravel()
             order += [pixels, np.full(TILE_RAYS - len(pixels), pixels[-1])]
     return np.concatenate(order).astype(np.int64)
+
+
+def tile_row_words(resolution: int) -> np.ndarray:
+    """``[T * TILE_SIDE]``: where the resolution is a multiple of :data:`TILE_SIDE` (and a tile row is one uint32
+    of uint8 pixels), the index of each tile row's word among a view's row-major ``R * R`` pixels, in
+    :func:`ray_tiles` order (rays ``4 i .. 4 i + 3`` are word ``i`` of the tile-ordered rays); else empty."""
+    if TILE_SIDE != _PIXELS_PER_WORD or resolution % TILE_SIDE:
+        return np.zeros(0, np.int64)
+    return ray_tiles(resolution)[::TILE_SIDE] // _PIXELS_PER_WORD
 
 
 @njit_cached()
@@ -143,14 +159,16 @@ def _view_candidates(
     cam,
     bounds,
     rel,
-    rows,
+    classes,
+    labels,
     count,
     lists,
 ):  # pragma: no cover - compiled
     """Of the ``n`` pose candidates (:func:`_pose_candidates`), the boxes whose bounding sphere may meet the
     FOV-90 frustum of the view with world axes ``axes [3, 3]`` (rows forward, right, down) closer than ``far``
     along its axis (conservative: side planes of normals ``(f +- s) / sqrt2``): their bounds relative to ``position``
-    go to ``rel [k, 6]`` and their rows to ``rows [k]`` (in row order), and each joins the list ``lists [t]``
+    go to ``rel [k, 6]`` and their hit labels (row ``<< LABEL_SHIFT | classes [M]`` int32 of the row) to ``labels
+    [k]`` (in row order), and each joins the list ``lists [t]``
     (``count [t]`` long) of every tile its sphere can reach (:func:`ray_tiles` of ``resolution``). ``flags`` /
     ``picked [M]``, ``cam [3, M]`` (camera coordinates) and ``bounds [4, M]`` (:func:`_pixel_bounds`) are
     scratch."""
@@ -186,7 +204,7 @@ def _view_candidates(
         m = cand_row[picked[q]]
         rel[k, 0], rel[k, 1], rel[k, 2] = boxes[m, 0] - ox, boxes[m, 1] - oy, boxes[m, 2] - oz
         rel[k, 3], rel[k, 4], rel[k, 5] = boxes[m, 3] - ox, boxes[m, 4] - oy, boxes[m, 5] - oz
-        rows[k] = m
+        labels[k] = (m << LABEL_SHIFT) | classes[m]
         for i in range(int(row_first[q]) // TILE_SIDE, int(row_last[q]) // TILE_SIDE + 1):
             for j in range(int(col_first[q]) // TILE_SIDE, int(col_last[q]) // TILE_SIDE + 1):
                 t = i * blocks + j
@@ -196,11 +214,11 @@ def _view_candidates(
 
 
 @njit_cached()
-def _cast_tiles(oz, dirs, rel, rows, count, lists, inv, best, slot):  # pragma: no cover - compiled
+def _cast_tiles(oz, dirs, rel, labels, count, lists, inv, best, slot):  # pragma: no cover - compiled
     """First hits of a view's rays ``dirs [3, N]`` (float32, world, in :func:`ray_tiles` order) from a camera
     at height ``oz``: the ground ``z = 0`` and, tile by tile, the boxes of its list (:func:`_view_candidates`).
-    Fills ``best [N]`` (ray distance, inf: none) and ``slot [N]`` (box row, ``GROUND_SLOT`` or ``NO_SLOT``);
-    ``inv [3, N]`` is scratch. The arithmetic and tie rules of :func:`raycast.cast_rays`; the loop over a
+    Fills ``best [N]`` (ray distance, inf: none) and ``slot [N]`` (the box's label from ``labels``,
+    ``GROUND_SLOT`` or ``NO_SLOT``); ``inv [3, N]`` is scratch. The arithmetic and tie rules of :func:`raycast.cast_rays`; the loop over a
     tile's rays has a fixed count, which the compiler vectorises."""
     ground_first(oz, np.float32(0.0), dirs, inv, best, slot)
     for t in range(count.shape[0]):
@@ -210,8 +228,9 @@ def _cast_tiles(oz, dirs, rel, rows, count, lists, inv, best, slot):  # pragma: 
         for q in range(count[t]):
             j = lists[t, q]
             lx, ly, lz, hx, hy, hz = rel[j, 0], rel[j, 1], rel[j, 2], rel[j, 3], rel[j, 4], rel[j, 5]
-            row = np.int32(rows[j])
-            slab_update(lx, ly, lz, hx, hy, hz, row, inv_x, inv_y, inv_z, tile_best, tile_slot, TILE_RAYS)
+            slab_update(
+                lx, ly, lz, hx, hy, hz, labels[j], inv_x, inv_y, inv_z, tile_best, tile_slot, TILE_RAYS
+            )
 
 
 @njit_cached()
@@ -222,6 +241,7 @@ def _render_kernel(
     view_dirs,
     planar,
     order,
+    words,
     resolution,
     boxes,
     classes,
@@ -238,7 +258,8 @@ def _render_kernel(
     ``semantic`` uint8 and, with ``metres``, ``depth`` (planar metres, ``far`` where nothing is closer) and
     ``hit`` (box row, GROUND, MISS), else ``codes`` (OpenUAV's uint8 depth, as :func:`depth_to_uint8`).
     ``view_axes [V, 3, 3]`` and ``view_dirs [V, 3, R]`` in the body frame and ``planar [V, R]`` (the rays'
-    cosines to their camera axis) are in the :func:`ray_tiles` order ``order`` of ``resolution``."""
+    cosines to their camera axis) are in the :func:`ray_tiles` order ``order`` of ``resolution``; ``words``:
+    :func:`tile_row_words` of it (empty: the uint8 outputs are written pixel by pixel)."""
     n_boxes, n_rays = boxes.shape[0], view_dirs.shape[2]
     centre = np.empty((n_boxes, 3), np.float32)
     radius = np.empty(n_boxes, np.float32)
@@ -249,7 +270,7 @@ def _render_kernel(
             centre[m, a] = np.float32(0.5) * (boxes[m, a] + boxes[m, a + 3])
     reach = np.float32(_SQRT3 * far + 1.0)
     cand_centre, cand_radius = np.empty((3, n_boxes), np.float32), np.empty(n_boxes, np.float32)
-    cand_row, rows = np.empty(n_boxes, np.int64), np.empty(n_boxes, np.int64)
+    cand_row, labels = np.empty(n_boxes, np.int64), np.empty(n_boxes, np.int32)
     near, flags = np.empty(n_boxes, np.bool_), np.empty(n_boxes, np.bool_)
     cam, picked, bounds = (
         np.empty((3, n_boxes), np.float32),
@@ -265,9 +286,8 @@ def _render_kernel(
         np.empty(n_rays, np.float32),
         np.empty(n_rays, np.int32),
     )
-    slot_class = np.empty(n_boxes + 2, np.uint8)  # the class of slot s at s + 2
-    slot_class[GROUND_SLOT + 2], slot_class[NO_SLOT + 2] = SEMANTIC_GROUND, 0
-    slot_class[2:] = classes
+    tile_class, tile_code = np.empty(n_rays, np.uint8), np.empty(n_rays, np.uint8)
+    classes32 = classes.astype(np.int32)
     far32, zero = np.float32(far), np.float32(0.0)
     depth_max, scale = np.float32(_DEPTH_MAX), np.float32(_DEPTH_UINT8_SCALE)
     for p in range(positions.shape[0]):
@@ -302,21 +322,39 @@ def _render_kernel(
                 cam,
                 bounds,
                 rel,
-                rows,
+                classes32,
+                labels,
                 count,
                 lists,
             )
-            _cast_tiles(position[2], dirs, rel, rows, count, lists, inv, best, slot)
-            for r in range(n_rays):  # slots are hit codes: a box row, GROUND (GROUND_SLOT) or MISS (NO_SLOT)
-                pixel, s = order[r], slot[r]
+            _cast_tiles(position[2], dirs, rel, labels, count, lists, inv, best, slot)
+            if metres:
+                for r in range(n_rays):  # slots are labels (>= 0), GROUND_SLOT (= GROUND) or NO_SLOT (= MISS)
+                    pixel, s = order[r], slot[r]
+                    z = best[r] * planar[v, r]
+                    inside = z <= far32
+                    cls = (s & _CLASS_MASK) if s >= 0 else (SEMANTIC_GROUND if s == GROUND_SLOT else 0)
+                    semantic[o, v, pixel] = cls if inside else SEMANTIC_NONE
+                    depth[o, v, pixel] = z if inside else far32
+                    hit[o, v, pixel] = ((s >> LABEL_SHIFT) if s >= 0 else s) if inside else MISS
+                continue
+            for r in range(n_rays):  # in tile order first: no table lookup, no scatter, so it vectorises
+                s = slot[r]
                 z = best[r] * planar[v, r]
                 inside = z <= far32
-                semantic[o, v, pixel] = slot_class[s + 2] if inside else SEMANTIC_NONE
+                cls = (s & _CLASS_MASK) if s >= 0 else (SEMANTIC_GROUND if s == GROUND_SLOT else 0)
+                tile_class[r] = np.uint8(cls if inside else SEMANTIC_NONE)
                 d = z if inside else far32
-                if metres:
-                    depth[o, v, pixel], hit[o, v, pixel] = d, s if inside else MISS
-                else:
-                    codes[o, v, pixel] = np.uint8(np.rint(min(max(d, zero), depth_max) * scale))
+                tile_code[r] = np.uint8(np.rint(min(max(d, zero), depth_max) * scale))
+            if words.shape[0]:  # whole tile rows, four pixels to a word
+                class_words, code_words = tile_class.view(np.uint32), tile_code.view(np.uint32)
+                semantic_words, depth_words = semantic[o, v].view(np.uint32), codes[o, v].view(np.uint32)
+                for i in range(words.shape[0]):
+                    semantic_words[words[i]], depth_words[words[i]] = class_words[i], code_words[i]
+            else:
+                semantic_row, code_row = semantic[o, v], codes[o, v]
+                for r in range(n_rays):
+                    semantic_row[order[r]], code_row[order[r]] = tile_class[r], tile_code[r]
 
 
 _NO_DEPTH = np.empty((0, 0, 0), np.float32)  # outputs a kernel call does not write
@@ -360,6 +398,7 @@ class Renderer:
         self.dirs = np.ascontiguousarray(dirs.numpy().transpose(0, 2, 1))  # [V, 3, R] body frame
         self.planar, self.axes = planar.numpy(), view_axes().numpy()
         self._order = ray_tiles(resolution)
+        self._words = tile_row_words(resolution)
         self._tiled_dirs = np.ascontiguousarray(self.dirs[:, :, self._order])
         self._tiled_planar = np.ascontiguousarray(self.planar[:, self._order])
 
@@ -420,6 +459,8 @@ class Renderer:
         rot = rot.reshape(-1, 3, 3)
         positions = np.ascontiguousarray(positions, np.float32).reshape(-1, 3)
         boxes = np.ascontiguousarray(boxes, np.float32).reshape(-1, 6)
+        if len(boxes) > MAX_BOXES:
+            raise ValueError(f"render: {len(boxes)} boxes, at most {MAX_BOXES} (hit labels are int32)")
         semantic, rows = np.ascontiguousarray(semantic, np.uint8).reshape(-1), np.asarray(rows, np.int64)
 
         def run(start: int, stop: int) -> None:
@@ -430,6 +471,7 @@ class Renderer:
                 self._tiled_dirs,
                 self._tiled_planar,
                 self._order,
+                self._words,
                 self.resolution,
                 boxes,
                 semantic,
