@@ -93,8 +93,8 @@ static void softmax_pairs(const float *base, int tokens, int d, int h, int dh, f
 /* Softmax attention of each sample's `tokens` rows over themselves, per head, for samples [first_sample,
  * end_sample). qkv [M, 3 d] (q | k | v, heads side by side in each), out [M, d]; `scratch` has
  * attention_floats(tokens) floats. Per head: every query's unnormalised weights e^(s - max) first (two queries per
- * vector where a sample has at most eight tokens), then the
- * values, eight keys' 16-lane slices at a time in registers, into every query's accumulator. */
+ * vector where a sample has at most eight tokens), then the values, eight keys' 16-lane slices at a time in
+ * registers, into every query's accumulator. */
 static void attention(const float *qkv, operand out, int first_sample, int end_sample, int tokens, int d, int heads,
                       float *scratch) {
     const int dh = d / heads, padded = (tokens + 15) / 16 * 16;
