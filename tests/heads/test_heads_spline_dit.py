@@ -133,9 +133,12 @@ def test_bf16_few_rows_run_the_native_amx_blocks_and_stay_close_to_fp32(monkeypa
     head.inference_dtype = "bfloat16"
     calls = []
     fused = small_rows.encoder_stack
-    monkeypatch.setattr(small_rows, "encoder_stack", lambda *a: calls.append(a[0].dtype) or fused(*a))
+    monkeypatch.setattr(
+        small_rows, "encoder_stack", lambda *a: calls.append((a[0].dtype, a[2].dtype)) or fused(*a)
+    )
     bf16 = head.generate(intent, noise=noise)
-    assert calls == [torch.bfloat16] * head.steps  # all the blocks in one call per step
+    # all the blocks in one call per step: bf16 weights, the float32 token rows going in and out unrounded
+    assert calls == [(torch.float32, torch.bfloat16)] * head.steps
     scale = fp32.abs().max().item()
     assert 0 < (bf16 - fp32).abs().max().item() < BF16_RTOL * scale
 

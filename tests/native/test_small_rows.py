@@ -183,6 +183,9 @@ def test_use_for_follows_the_measured_crossovers() -> None:
     bf16 = torch.zeros(4096, 512, dtype=torch.bfloat16)
     assert small_rows.use_for(bf16) == small_rows.bf16_available()
     assert not small_rows.use_for(torch.zeros(8, 512, dtype=torch.float64))
+    # float32 rows through bf16 weights, not bf16 rows through float32 weights
+    assert small_rows.use_for(torch.zeros(4096, 512), torch.bfloat16) == small_rows.bf16_available()
+    assert not small_rows.use_for(bf16[:8], torch.float32)
     with small_rows.disabled():
         assert not small_rows.use_for(torch.zeros(8, 512)) and not small_rows.use_for(bf16)
     assert small_rows.use_for(torch.zeros(8, 512))
@@ -294,6 +297,21 @@ def test_a_bf16_stack_keeps_the_residual_stream_in_float32_between_blocks() -> N
         chained = small_rows.encoder_block(chained, 8, w)
     stack_error = (stacked.float() - fp32).abs().max()
     assert 0 < stack_error < (chained.float() - fp32).abs().max()
+
+
+@pytest.mark.skipif(not small_rows.bf16_available(), reason=f"native bf16: {small_rows.status()}")
+def test_float32_rows_through_a_bf16_stack_are_its_stream_unrounded() -> None:
+    """float32 rows in, float32 rows out: from bf16-exact rows the stack's float32 stream itself, which the bf16
+    entry rounds once at the end; more rows than one 512-row chunk, so every chunk is copied in and out."""
+    blocks = [_randomised_block(64, 4, seed=i) for i in range(2)]
+    stack = small_rows.EncoderStack(tuple(_weights(block.to(torch.bfloat16)) for block in blocks))
+    x = torch.randn(70 * 8, 64).bfloat16()
+    rows = small_rows.encoder_stack(x.float(), 8, stack)
+    assert rows.dtype == torch.float32 and rows.shape == x.shape
+    assert torch.equal(rows.bfloat16(), small_rows.encoder_stack(x, 8, stack))
+    assert not torch.equal(rows, rows.bfloat16().float())  # not rounded on the way out
+    with pytest.raises(ValueError, match="rows"):
+        small_rows.encoder_stack(x.double(), 8, stack)
 
 
 def test_a_stack_of_blocks_of_other_widths_is_refused() -> None:

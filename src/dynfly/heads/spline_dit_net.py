@@ -118,7 +118,7 @@ class SplineDiT(nn.Module):
         tokens = self.w_in(x.to(self.w_in.weight.dtype)) + self.pos
         if self.conditioning == "add":
             batch, n, d = tokens.shape
-            rows = self._encoder((tokens + cond.unsqueeze(1)).reshape(batch * n, d).to(self.dtype), n)
+            rows = self._encoder((tokens + cond.unsqueeze(1)).reshape(batch * n, d), n)
             return self.out(self.final_norm(rows.to(self.out.weight.dtype))).view(batch, n, -1)
         width = 6 * self.hidden_dim
         for i, blk in enumerate(self.blocks):
@@ -127,12 +127,15 @@ class SplineDiT(nn.Module):
         return self.out(modulate(self.final_norm(tokens), shift, scale))
 
     def _encoder(self, rows: Tensor, tokens: int) -> Tensor:
-        """The "add" blocks over rows ``[B * N, d]``: all of them in one native call where packed blocks would run
-        natively one by one (:func:`dynfly.native.small_rows.use_for`), else block by block."""
-        if not self.training and self.blocks[0].is_packed and small_rows.use_for(rows):
+        """The "add" blocks over rows ``[B * N, d]`` (float32 in a bf16 copy, whose token layers stay float32):
+        all of them in one native call where packed blocks would run natively one by one
+        (:func:`dynfly.native.small_rows.use_for`; float32 rows go in and out of bf16 blocks unrounded), else block
+        by block in the blocks' dtype."""
+        if not self.training and self.blocks[0].is_packed and small_rows.use_for(rows, self.dtype):
             if self._stack is None:
                 self._stack = small_rows.EncoderStack(tuple(blk.native_weights() for blk in self.blocks))
             return small_rows.encoder_stack(rows, tokens, self._stack)
+        rows = rows.to(self.dtype)
         for blk in self.blocks:
             rows = blk(rows, tokens)
         return rows

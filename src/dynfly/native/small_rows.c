@@ -22,6 +22,7 @@
  */
 #include <stdint.h>
 #include <stdlib.h>
+#include <string.h>
 #include <sys/syscall.h>
 #include <unistd.h>
 
@@ -102,12 +103,13 @@ static void block_rows(const dynfly_block *blk, const float *x, float *out, int 
 /* 1 where this process may use AMX tiles (asked of the kernel once), else 0 */
 int dynfly_amx_ready(void) { return syscall(SYS_arch_prctl, ARCH_REQ_XCOMP_PERM, XFEATURE_XTILEDATA) == 0; }
 
-/* out [M, d] = the `count` blocks (of one width and MLP width) applied in turn to bf16 rows x [M, d], with bf16 AMX
- * weights (dynfly_amx_ready() first); the residual stream stays float32 from the first block to the last, and
- * norms, attention and GELU run in float32. Rows go through in chunks of whole samples, about BF16_CHUNK_ROWS each:
- * a chunk's rows stay in L2 while the weights pass (at 2048 rows in one piece they would not, and a block ran 30%
- * slower than oneDNN's products). Returns 0, or -1 where scratch memory could not be allocated. */
-int dynfly_encoder_stack_bf16(const dynfly_block *blocks, int count, const uint16_t *x, uint16_t *out, int M,
+/* out [M, d] = the `count` blocks (of one width and MLP width) applied in turn to rows x [M, d] (bf16 where `io_bf16`,
+ * else float32, and out the same), with bf16 AMX weights (dynfly_amx_ready() first); the residual stream stays
+ * float32 from the first block to the last, and norms, attention and GELU run in float32. Rows go through in chunks
+ * of whole samples, about BF16_CHUNK_ROWS each: a chunk's rows stay in L2 while the weights pass (at 2048 rows in
+ * one piece they would not, and a block ran 30% slower than oneDNN's products). Returns 0, or -1 where scratch
+ * memory could not be allocated. */
+static int encoder_stack_bf16(const dynfly_block *blocks, int count, const void *x, void *out, int io_bf16, int M,
                               int tokens, int threads) {
     const int d = blocks[0].dim, hidden = blocks[0].fc1.out;
     const int chunk = tokens < BF16_CHUNK_ROWS ? BF16_CHUNK_ROWS / tokens * tokens : tokens;
@@ -124,17 +126,36 @@ int dynfly_encoder_stack_bf16(const dynfly_block *blocks, int count, const uint1
     const block_scratch t = {{h, 1}, {h, 1}, {f, 1}, qkv, scores};
     for (int r = 0; r < M; r += chunk) {
         const int m = M - r < chunk ? M - r : chunk;
+        const int64_t first_value = (int64_t)r * d, values = (int64_t)m * d;
         float *in = xf, *result = o;
-        widen_bf16(x + (int64_t)r * d, in, (int64_t)m * d);
+        if (io_bf16)
+            widen_bf16((const uint16_t *)x + first_value, in, values);
+        else
+            memcpy(in, (const float *)x + first_value, sizeof(float) * values);
         for (int b = 0; b < count; b++) {
             block_rows(&blocks[b], in, result, m, tokens, threads, amx_product, t);
             float *done = result;
             result = in;
             in = done;
         }
-        round_bf16(in, out + (int64_t)r * d, (int64_t)m * d);
+        if (io_bf16)
+            round_bf16(in, (uint16_t *)out + first_value, values);
+        else
+            memcpy((float *)out + first_value, in, sizeof(float) * values);
     }
     return 0;
+}
+
+/* encoder_stack_bf16 on bf16 rows */
+int dynfly_encoder_stack_bf16(const dynfly_block *blocks, int count, const uint16_t *x, uint16_t *out, int M,
+                              int tokens, int threads) {
+    return encoder_stack_bf16(blocks, count, x, out, 1, M, tokens, threads);
+}
+
+/* encoder_stack_bf16 on float32 rows: the stream is not rounded to bf16 on the way in or out */
+int dynfly_encoder_stack_bf16_f32_rows(const dynfly_block *blocks, int count, const float *x, float *out, int M,
+                                       int tokens, int threads) {
+    return encoder_stack_bf16(blocks, count, x, out, 0, M, tokens, threads);
 }
 
 /* out [M, d] = one bf16 block on rows x (dynfly_encoder_stack_bf16 of one block) */

@@ -88,8 +88,8 @@ def _library() -> ctypes.CDLL | None:
         lib.dynfly_encoder_stack_f32.argtypes = stack_args
         lib.dynfly_encoder_stack_f32.restype = ctypes.c_int
         if hasattr(lib, "dynfly_encoder_stack_bf16"):
-            lib.dynfly_encoder_stack_bf16.argtypes = stack_args
-            lib.dynfly_encoder_stack_bf16.restype = ctypes.c_int
+            for entry in (lib.dynfly_encoder_stack_bf16, lib.dynfly_encoder_stack_bf16_f32_rows):
+                entry.argtypes, entry.restype = stack_args, ctypes.c_int
             lib.dynfly_amx_ready.restype = ctypes.c_int
             lib.dynfly_attention_bf16.argtypes = [ctypes.c_void_p] * 2 + [ctypes.c_int] * 5
             lib.dynfly_attention_bf16.restype = ctypes.c_int
@@ -128,16 +128,18 @@ def status() -> str:
     return "on + bf16 AMX" if bf16_available() else "on (float32 only: no AMX-BF16)"
 
 
-def use_for(x: Tensor) -> bool:
-    """True where :func:`encoder_block` is the faster path for rows ``x`` ``[R, d]``: float32 up to
-    :data:`FLOAT32_MAX_ROWS` rows, bf16 at any count (where :func:`bf16_available`), on the CPU, not inside
+def use_for(x: Tensor, weights: torch.dtype | None = None) -> bool:
+    """True where :func:`encoder_block` / :func:`encoder_stack` is the faster path for rows ``x`` ``[R, d]`` through
+    blocks of ``weights`` dtype (default ``x.dtype``; float32 rows may go through bf16 blocks): float32 weights up
+    to :data:`FLOAT32_MAX_ROWS` rows, bf16 at any count (where :func:`bf16_available`), on the CPU, not inside
     :func:`disabled`. (bf16, 6 paper-size blocks on one thread against oneDNN's products around the native
     attention: 512 rows 28 vs 34 ms, 1024 rows 59 vs 64, 2048 rows 99 vs 118-124.)"""
-    if not _enabled or x.device.type != "cpu":
+    weights = x.dtype if weights is None else weights
+    if not _enabled or x.device.type != "cpu" or x.dtype not in (weights, torch.float32):
         return False
-    if x.dtype == torch.float32:
+    if weights == torch.float32:
         return x.shape[0] <= FLOAT32_MAX_ROWS and available()
-    return x.dtype == torch.bfloat16 and bf16_available()
+    return weights == torch.bfloat16 and bf16_available()
 
 
 @contextlib.contextmanager
@@ -335,20 +337,26 @@ def encoder_block(x: Tensor, tokens: int, weights: EncoderBlockWeights) -> Tenso
 
 
 def encoder_stack(x: Tensor, tokens: int, stack: EncoderStack) -> Tensor:
-    """The stack's blocks applied in turn to rows ``x`` ``[B * tokens, d]`` -> ``[B * tokens, d]``, in one call. In
-    float32 the same as :func:`encoder_block` block after block; in bf16 the residual stream stays float32 between
-    the blocks too (the per-block calls round it to bf16 after each)."""
+    """The stack's blocks applied in turn to rows ``x`` ``[B * tokens, d]`` -> ``[B * tokens, d]`` in ``x``'s dtype,
+    in one call. In float32 the same as :func:`encoder_block` block after block; in bf16 the residual stream stays
+    float32 between the blocks too (the per-block calls round it to bf16 after each), and float32 rows through a
+    bf16 stack are never rounded to bf16 at all (only the rows the products multiply are)."""
     return _run(x, tokens, stack.structs, len(stack.blocks), stack.dtype, stack.dim, "encoder_stack")
 
 
 def _run(x: Tensor, tokens: int, blocks, count: int, dtype: torch.dtype, dim: int, what: str) -> Tensor:
+    """The blocks on rows ``x`` of ``dtype`` (the weights'), or float32 rows through bf16 weights."""
     lib = _lib_or_raise()
-    x = _rows(x, dim, dtype, f"small_rows.{what}")
+    float_rows = dtype == torch.bfloat16 and x.dtype == torch.float32
+    x = _rows(x, dim, torch.float32 if float_rows else dtype, f"small_rows.{what}")
     if x.shape[0] % tokens:
         raise ValueError(f"small_rows.{what}: {x.shape[0]} rows are not whole samples of {tokens} tokens")
-    if x.dtype == torch.bfloat16 and not bf16_available():
+    if dtype == torch.bfloat16 and not bf16_available():
         raise RuntimeError(f"small_rows.{what}: bf16 needs AMX-BF16 ({status()})")
-    run = lib.dynfly_encoder_stack_f32 if x.dtype == torch.float32 else lib.dynfly_encoder_stack_bf16
+    if dtype == torch.float32:
+        run = lib.dynfly_encoder_stack_f32
+    else:
+        run = lib.dynfly_encoder_stack_bf16_f32_rows if float_rows else lib.dynfly_encoder_stack_bf16
     out = torch.empty_like(x)
     if run(blocks, count, x.data_ptr(), out.data_ptr(), x.shape[0], tokens, torch.get_num_threads()):
         raise MemoryError(f"small_rows.{what}: no scratch memory for the blocks")
