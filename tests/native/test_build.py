@@ -26,7 +26,7 @@ def fresh(monkeypatch: pytest.MonkeyPatch, tmp_path):
 )
 def test_a_library_is_compiled_once_into_the_cache(fresh) -> None:
     lib = build.load(SOURCE, NEEDS, FLAGS)
-    assert lib is not None and hasattr(lib, "dynfly_encoder_block_f32")
+    assert lib is not None and hasattr(lib, "dynfly_encoder_stack_f32")
     (built,) = fresh.glob("small_rows-*.so")
     stamp = built.stat().st_mtime_ns
     build.load.cache_clear()
@@ -70,8 +70,8 @@ def test_a_compiler_without_the_amx_flags_still_gives_the_float32_kernels(fresh,
     small_rows._library.cache_clear()
     try:
         lib = small_rows._library()
-        assert lib is not None and hasattr(lib, "dynfly_encoder_block_f32")
-        assert not hasattr(lib, "dynfly_encoder_block_bf16")
+        assert lib is not None and hasattr(lib, "dynfly_encoder_stack_f32")
+        assert not hasattr(lib, "dynfly_encoder_stack_bf16")
         assert build.unavailable_reason(SOURCE) is None  # the fallback loaded
     finally:
         small_rows._library.cache_clear()  # later tests load the machine's own build again

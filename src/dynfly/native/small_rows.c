@@ -158,12 +158,6 @@ int dynfly_encoder_stack_bf16_f32_rows(const dynfly_block *blocks, int count, co
     return encoder_stack_bf16(blocks, count, x, out, 0, M, tokens, threads);
 }
 
-/* out [M, d] = one bf16 block on rows x (dynfly_encoder_stack_bf16 of one block) */
-int dynfly_encoder_block_bf16(const dynfly_block *blk, const uint16_t *x, uint16_t *out, int M, int tokens,
-                              int threads) {
-    return dynfly_encoder_stack_bf16(blk, 1, x, out, M, tokens, threads);
-}
-
 /* ------------------------------------------------------------------------ bf16 between oneDNN products */
 /* Beyond the rows where the block above wins, a bf16 block runs its products on oneDNN; its attention, which
  * PyTorch's bf16 SDPA is slow at for a few tokens per sample, runs here in float32, split over samples. */
@@ -218,9 +212,4 @@ int dynfly_encoder_stack_f32(const dynfly_block *blocks, int count, const float 
         in = result;
     }
     return 0;
-}
-
-/* out [M, d] = one block on rows x (dynfly_encoder_stack_f32 of one block) */
-int dynfly_encoder_block_f32(const dynfly_block *blk, const float *x, float *out, int M, int tokens, int threads) {
-    return dynfly_encoder_stack_f32(blk, 1, x, out, M, tokens, threads);
 }
