@@ -177,3 +177,33 @@ def test_instruction_features_are_fresh_arrays_of_the_parsed_text():
     np.testing.assert_array_equal(again, tokenize(text, 16, 256))
     assert values_again[:2].tolist() == [-37.5, 120.0]
     assert not np.array_equal(instruction_features(text, 12, 256)[0][:12], np.zeros(12))
+
+
+def test_the_given_arrays_are_never_written_and_a_single_pose_owns_its_views():
+    rng = np.random.default_rng(5)
+    b, history = 6, 3
+    past_depth = rng.integers(1, 256, (b, history, VIEWS, RES, RES), dtype=np.uint8)  # no zeros anywhere
+    before = past_depth.copy()
+    count = np.array([0, 1, 2, 3, 3, 1])
+    obs = make_observations(
+        rng.normal(size=(b, 3)),
+        yaw_to_quat(rng.uniform(-3, 3, b)),
+        rng.integers(0, 256, (b, VIEWS, RES, RES), dtype=np.uint8),
+        rng.integers(0, 9, (b, VIEWS, RES, RES), dtype=np.uint8),
+        rng.normal(size=(b, history, 3)),
+        past_depth,
+        count,
+        np.zeros((b, LENGTH), np.int64),
+        start_positions=np.zeros((b, 3)),
+        start_quats=yaw_to_quat(np.zeros(b)),
+        instruction_numbers=(np.zeros((b, K), np.float32), np.zeros((b, K), bool)),
+    )
+    np.testing.assert_array_equal(past_depth, before)  # the entries that are no past frames zeroed in a copy
+    mask = obs[schema.HISTORY_MASK]
+    assert (obs[schema.HISTORY_DEPTH][~mask] == 0).all()
+    np.testing.assert_array_equal(obs[schema.HISTORY_DEPTH][mask], before[mask])
+    # a dataset sample's views are its own, not views of the episode's arrays
+    row = _random_rows(rng, 1, history, True)[0]
+    one = _one(row, history)
+    assert not np.shares_memory(one[schema.SEMANTIC], row["semantic"])
+    assert not np.shares_memory(one[schema.HISTORY_DEPTH], row["past_depth"])

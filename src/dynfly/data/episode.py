@@ -125,7 +125,9 @@ def make_observations(
     ``past_count[b]`` entries are past frames (the rest is ignored; the observation has zeros there and
     ``history_mask`` False). start_positions ``[B, 3]`` / start_quats ``[B, 4]`` world: the odometry origins;
     instruction_ids ``[B, L]``; instruction_numbers: ``(values [B, K], mask [B, K])`` from
-    :func:`dynfly.data.text.numbers`."""
+    :func:`dynfly.data.text.numbers`. Nothing given is written to; uint8 ``semantic``, ``past_depth_u8`` (where
+    every entry is a past frame) and ``instruction_ids`` are taken into the observation as they are, not copied
+    (the closed loop's are fresh each step: copying them cost ~2 us a row), so pass arrays nothing writes later."""
     if depth_u8 is None:
         depth_u8 = np.zeros((len(positions), len(schema.VIEWS), 1, 1), np.uint8)
     if semantic is None:
@@ -137,13 +139,13 @@ def make_observations(
     if past_depth_u8 is None:
         hist_depth = np.zeros((len(positions), history, *depth_u8.shape[1:]), np.uint8)
     else:
-        hist_depth = np.array(past_depth_u8, np.uint8)
+        hist_depth = np.asarray(past_depth_u8, np.uint8)
         if not mask.all():
-            hist_depth[~mask] = 0
+            hist_depth = np.where(mask[:, :, None, None, None], hist_depth, np.uint8(0))
     values, flags = instruction_numbers
     return {
         schema.DEPTH: lookup_uint8(_VIEW_METRES, depth_u8),
-        schema.SEMANTIC: np.array(semantic, np.uint8),
+        schema.SEMANTIC: np.asarray(semantic, np.uint8),
         schema.HISTORY: hist,
         schema.HISTORY_MASK: mask,
         schema.HISTORY_DEPTH: hist_depth,
@@ -192,7 +194,7 @@ def make_observation(
         np.asarray(position)[None],
         np.asarray(quat)[None],
         None if depth_u8 is None else depth_u8[None],
-        None if semantic is None else semantic[None],
+        None if semantic is None else np.array(semantic, np.uint8)[None],  # the sample's own: not a view
         _history_buffer(past_positions, history),
         None if past_depth_u8 is None else _history_buffer(past_depth_u8, history),
         np.array([k]),
