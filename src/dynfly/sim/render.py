@@ -48,8 +48,9 @@ MAX_BOXES = 1 << (31 - LABEL_SHIFT)  # labels are int32
 _CLASS_MASK = (1 << LABEL_SHIFT) - 1
 _PIXELS_PER_WORD = 4  # uint8 pixels per uint32: a tile row of TILE_SIDE pixels is written as one word
 _CULL_SLACK = 0.02  # metres added to bounding spheres before culling, far above float32 rounding
-#: poses a render thread takes at least: at the embedded 16 x 16 (~10 us a pose) two threads are even with one at
-#: ~48 poses on the 2-core development machine (waking a worker costs ~0.2 ms there), 1.4x faster at 64, 1.7x at 256
+#: poses a render thread takes at least: at the embedded 16 x 16 (~10 us a pose when measured; ~7 us now) two threads
+#: were even with one at ~48 poses on the 2-core development machine (waking a worker costs ~0.2 ms there), 1.4x
+#: faster at 64, 1.7x at 256
 MIN_POSES_PER_THREAD = 32
 _SQRT3 = 1.7321  # > sqrt(3): a ray whose planar depth is d has gone at most sqrt(3) d in a FOV-90 view
 
