@@ -1,5 +1,6 @@
 """Section 6: the embedded world's throughput: generation (episodes and samples per second), cutting training samples
-from episodes, and depth / semantic rendering by ray casting (rays per second). Informative rows (no peer)."""
+from episodes, and depth / semantic rendering by ray casting (rays per second): into float32 metres with hit rows,
+and into the uint8 views the closed loop and the episodes keep. Informative rows (no peer)."""
 
 from __future__ import annotations
 
@@ -83,25 +84,30 @@ def run(s: BenchSettings) -> list[Row]:
         [rng.uniform(0, city.size, poses), rng.uniform(0, city.size, poses), rng.uniform(-60.0, -5.0, poses)]
     )
     quats = yaw_quaternions(rng.uniform(-np.pi, np.pi, poses))
-    t = measure(
-        lambda: renderer.render(positions, quats, city.boxes, city.semantic),
-        repeats=max(1, s.repeats // 2),
-        warmup=1,
-    )
+    depth_u8, semantic_u8 = renderer.uint8_views(poses)
+    every_row = np.arange(poses)
+    paths = {  # float32 metres with hit rows (``render``), and the uint8 views the closed loop and the episodes keep
+        "": lambda: renderer.render(positions, quats, city.boxes, city.semantic),
+        ", uint8 views": lambda: renderer.render_uint8(
+            positions, quats, city.boxes, city.semantic, depth_u8, semantic_u8, every_row
+        ),
+    }
     rays = poses * renderer.rays_per_pose
-    rows.append(
-        Row(
-            SECTION,
-            f"ray-cast rendering ({config.resolution}x{config.resolution} x 5 views)",
-            rays / t.seconds,
-            "rays/s",
-            details={
-                "poses": poses,
-                "rays": rays,
-                "boxes": len(city.boxes),
-                "poses_per_s": poses / t.seconds,
-                "threads": torch.get_num_threads(),  # the renderer's default
-            },
+    for label, render in paths.items():
+        t = measure(render, repeats=max(1, s.repeats // 2), warmup=1)
+        rows.append(
+            Row(
+                SECTION,
+                f"ray-cast rendering ({config.resolution}x{config.resolution} x 5 views{label})",
+                rays / t.seconds,
+                "rays/s",
+                details={
+                    "poses": poses,
+                    "rays": rays,
+                    "boxes": len(city.boxes),
+                    "poses_per_s": poses / t.seconds,
+                    "threads": torch.get_num_threads(),  # the renderer's default
+                },
+            )
         )
-    )
     return rows
