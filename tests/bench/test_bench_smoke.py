@@ -16,6 +16,7 @@ import pytest
 
 from dynfly.bench.__main__ import OPT_IN, SECTIONS, run_sections, selected_sections
 from dynfly.bench.closed_loop import LOOP_REPEATS_FACTOR
+from dynfly.bench.floors import cpu_bf16_native
 from dynfly.bench.settings import BenchSettings
 
 SKIP_REASONS = ("no CUDA device", "opt-in: pass --compile", "the CPU has no native bf16")
@@ -94,9 +95,13 @@ def test_smoke_cli_writes_every_row(tmp_path: Path, session_tmp: Path):
     } <= sampling
     if "batch-1 latency bf16" in sampling:  # the CPU multiplies bf16 natively
         assert {"batch-1 latency bf16 native blocks", "batch-16 latency bf16 native blocks"} <= sampling
-    loop = {r["name"]: r["details"]["repeats"] for r in data["rows"] if r["section"] == "5 closed loop"}
+    loop = {r["name"]: r for r in data["rows"] if r["section"] == "5 closed loop"}
     smoke = BenchSettings.smoke_run().repeats
-    assert sorted(loop.values()) == [smoke, smoke * LOOP_REPEATS_FACTOR], loop  # the loop alone: more samples
+    repeats = {name.split(", ", 1)[1]: r["details"]["repeats"] for name, r in loop.items()}
+    assert repeats["the loop (expert policy)"] == smoke * LOOP_REPEATS_FACTOR  # the loop alone: more samples
+    assert repeats["with the base_dyn model"] == smoke
+    bf16 = [r for name, r in loop.items() if name.endswith("bf16 weights")]
+    assert len(bf16) == cpu_bf16_native() and all(r["target"] is None for r in bf16)  # informative only
     assert "JSON report" in proc.stdout
 
 

@@ -7,9 +7,10 @@ run takes ``lockstep_episodes`` episodes (the world's episodes repeated to reach
 steps; the tiny ``debug=fast`` sizes under ``--smoke``) on every batch, as a real evaluation does, and flies the
 expert's waypoints nudged by 1% of its output, so every episode lasts as long as a competent policy's whatever the
 (untrained) weights. A second row flies the expert policy alone, which measures the loop itself (rendering,
-observation assembly, flight, bookkeeping) without the model. Rates are medians over repeated rollouts after a
-warm-up one (the loop alone :data:`LOOP_REPEATS_FACTOR` times as many), the two sides' rollouts interleaved.
-Target: lockstep >= 20x per episode-step.
+observation assembly, flight, bookkeeping) without the model; where the CPU multiplies bf16 natively, a third
+flies the model with bf16 inference weights (``head.inference_dtype=bfloat16``; informative, no target). Rates
+are medians over repeated rollouts after a warm-up one (the loop alone :data:`LOOP_REPEATS_FACTOR` times as
+many), the two sides' rollouts interleaved. Target: lockstep >= 20x per episode-step.
 """
 
 from __future__ import annotations
@@ -30,12 +31,12 @@ LOOP_REPEATS_FACTOR = 3
 class NudgedExpertPolicy:
     """``policy(batch) -> [B, T, 3]``: the expert's waypoints + 0.01 x the model's plan (body frame, m)."""
 
-    def __init__(self, smoke: bool) -> None:
+    def __init__(self, smoke: bool, inference_dtype: str = "float32") -> None:
         from dynfly.bench.config import compose_train
         from dynfly.build import build_module
 
-        overrides = ["+experiment=base_dyn", *(["debug=fast"] if smoke else [])]
-        self.module = build_module(compose_train(overrides)).eval()
+        overrides = ["+experiment=base_dyn", f"head.inference_dtype={inference_dtype}"]
+        self.module = build_module(compose_train(overrides + (["debug=fast"] if smoke else []))).eval()
         self.calls = 0
 
     @torch.inference_mode()
@@ -64,6 +65,7 @@ def _rollout_fn(world, policy, episodes, batch_size: int, s: BenchSettings, step
 
 
 def run(s: BenchSettings) -> list[Row]:
+    from dynfly.bench.floors import cpu_bf16_native
     from dynfly.bench.world import small_world
     from dynfly.sim.rollout import ClosedLoopWorld
 
@@ -74,12 +76,18 @@ def run(s: BenchSettings) -> list[Row]:
     single = pool[: s.single_episodes]
     from dynfly.sim.policies import ExpertPolicy
 
-    policies = {  # label: (policy, repeats)
-        "the loop (expert policy)": (ExpertPolicy(), s.repeats * LOOP_REPEATS_FACTOR),
-        "with the base_dyn model": (NudgedExpertPolicy(s.smoke), s.repeats),
+    policies = {  # label: (policy, repeats, target)
+        "the loop (expert policy)": (ExpertPolicy(), s.repeats * LOOP_REPEATS_FACTOR, TARGET),
+        "with the base_dyn model": (NudgedExpertPolicy(s.smoke), s.repeats, TARGET),
     }
+    if cpu_bf16_native():  # informative: what bf16 inference weights change for an evaluation
+        policies["with the base_dyn model, bf16 weights"] = (
+            NudgedExpertPolicy(s.smoke, "bfloat16"),
+            s.repeats,
+            None,
+        )
     rows = []
-    for label, (policy, repeats) in policies.items():
+    for label, (policy, repeats, target) in policies.items():
         steps: dict[str, int] = {}
         # interleaved, one rollout each per sample: a change in the machine's load falls on both sides alike
         t_single, t_lock = measure_interleaved(
@@ -99,7 +107,7 @@ def run(s: BenchSettings) -> list[Row]:
                 "one episode at a time",
                 rate_single,
                 "ep-steps/s",
-                TARGET,
+                target,
                 details={
                     "lockstep_episode_steps": steps_lock,
                     "single_episodes": len(single),
