@@ -10,7 +10,7 @@ layer-norm affines folded into the following layer, attention and GELU in regist
 - float32: the products read float32 column panels front to back with FMA;
 - bfloat16 (where the CPU has AMX-BF16): bf16 weights as AMX tiles, the rows each product multiplies written as
   bf16 by the step before it, float32 accumulators (started from the bias or the residual) and residual stream;
-  the block's input and output are the bf16 network's rows.
+  the blocks take and return bf16 rows, or float32 rows (the Spline-DiT's, never rounded at the stack's ends).
 
 The products are split over torch's intra-op threads (the library shares torch's OpenMP runtime). :func:`use_for`
 says where the fused block is the faster path; :func:`disabled` turns it off for side-by-side measurements.
