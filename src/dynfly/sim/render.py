@@ -219,8 +219,8 @@ def _cast_tiles(oz, dirs, rel, labels, count, lists, inv, best, slot):  # pragma
     """First hits of a view's rays ``dirs [3, N]`` (float32, world, in :func:`ray_tiles` order) from a camera
     at height ``oz``: the ground ``z = 0`` and, tile by tile, the boxes of its list (:func:`_view_candidates`).
     Fills ``best [N]`` (ray distance, inf: none) and ``slot [N]`` (the box's label from ``labels``,
-    ``GROUND_SLOT`` or ``NO_SLOT``); ``inv [3, N]`` is scratch. The arithmetic and tie rules of :func:`raycast.cast_rays`; the loop over a
-    tile's rays has a fixed count, which the compiler vectorises."""
+    ``GROUND_SLOT`` or ``NO_SLOT``); ``inv [3, N]`` is scratch. The arithmetic and tie rules of
+    :func:`raycast.cast_rays`; the loop over a tile's rays has a fixed count, which the compiler vectorises."""
     ground_first(oz, np.float32(0.0), dirs, inv, best, slot)
     for t in range(count.shape[0]):
         first, last = t * TILE_RAYS, (t + 1) * TILE_RAYS
@@ -232,6 +232,16 @@ def _cast_tiles(oz, dirs, rel, labels, count, lists, inv, best, slot):  # pragma
             slab_update(
                 lx, ly, lz, hx, hy, hz, labels[j], inv_x, inv_y, inv_z, tile_best, tile_slot, TILE_RAYS
             )
+
+
+@njit_cached(inline="always")
+def _pixel(distance, planar, slot, far):  # pragma: no cover - compiled
+    """``(planar depth, class, inside)`` of a ray that first hit ``slot`` (a label, ``GROUND_SLOT`` or ``NO_SLOT``)
+    at ``distance`` along it: depth ``far`` and class ``SEMANTIC_NONE`` where nothing is closer than ``far``."""
+    z = distance * planar
+    inside = z <= far
+    cls = (slot & _CLASS_MASK) if slot >= 0 else (SEMANTIC_GROUND if slot == GROUND_SLOT else 0)
+    return (z if inside else far), (cls if inside else SEMANTIC_NONE), inside
 
 
 @njit_cached()
@@ -332,20 +342,13 @@ def _render_kernel(
             if metres:
                 for r in range(n_rays):  # slots are labels (>= 0), GROUND_SLOT (= GROUND) or NO_SLOT (= MISS)
                     pixel, s = order[r], slot[r]
-                    z = best[r] * planar[v, r]
-                    inside = z <= far32
-                    cls = (s & _CLASS_MASK) if s >= 0 else (SEMANTIC_GROUND if s == GROUND_SLOT else 0)
-                    semantic[o, v, pixel] = cls if inside else SEMANTIC_NONE
-                    depth[o, v, pixel] = z if inside else far32
+                    d, cls, inside = _pixel(best[r], planar[v, r], s, far32)
+                    semantic[o, v, pixel], depth[o, v, pixel] = cls, d
                     hit[o, v, pixel] = ((s >> LABEL_SHIFT) if s >= 0 else s) if inside else MISS
                 continue
             for r in range(n_rays):  # in tile order first: no table lookup, no scatter, so it vectorises
-                s = slot[r]
-                z = best[r] * planar[v, r]
-                inside = z <= far32
-                cls = (s & _CLASS_MASK) if s >= 0 else (SEMANTIC_GROUND if s == GROUND_SLOT else 0)
-                tile_class[r] = np.uint8(cls if inside else SEMANTIC_NONE)
-                d = z if inside else far32
+                d, cls, _ = _pixel(best[r], planar[v, r], slot[r], far32)
+                tile_class[r] = np.uint8(cls)
                 tile_code[r] = np.uint8(np.rint(min(max(d, zero), depth_max) * scale))
             if words.shape[0]:  # whole tile rows, four pixels to a word
                 class_words, code_words = tile_class.view(np.uint32), tile_code.view(np.uint32)
