@@ -91,7 +91,10 @@ def test_cli_runs_and_reports_the_table(tmp_path) -> None:
     )
     assert result.returncode == 0, result.stderr[-3000:]
     assert json.loads((tmp_path / "metrics.json").read_text())["options"]["head"] == "mlp"
-    assert "SR" in result.stdout + result.stderr
+    output = result.stdout + result.stderr
+    assert "SR" in output
+    # Lightning's messages once each, in Hydra's format, without its adverts
+    assert output.count("GPU available:") == 1 and "INFO: " not in output and "Tip:" not in output
 
 
 @pytest.mark.slow
@@ -125,3 +128,28 @@ def test_evaluate_names_a_missing_or_foreign_checkpoint(tmp_path) -> None:
     torch.save({"state_dict": {}}, foreign)
     with pytest.raises(ValueError, match=r"ckpt_path=.*no 'dynfly_config' entry"):
         load_run_config(foreign)
+
+
+def test_lightning_messages_print_once_in_hydras_format_without_its_tips() -> None:
+    """After the routing, Lightning's loggers have no console handlers of their own: a message reaches the root
+    logger's handlers (Hydra's console and the run's log file) once, and its "Tip" adverts not at all."""
+    import logging
+
+    from lightning.pytorch.utilities import rank_zero_info
+
+    from dynfly.train import LIGHTNING_LOGGERS, route_lightning_logs_through_hydra
+
+    route_lightning_logs_through_hydra()
+    route_lightning_logs_through_hydra()  # idempotent: train() and evaluate() may both run in one process
+    seen: list[str] = []
+    handler = logging.Handler(logging.INFO)
+    handler.emit = lambda record: seen.append(record.getMessage())
+    root = logging.getLogger()
+    root.addHandler(handler)
+    try:
+        rank_zero_info("Seed set to 0")
+        rank_zero_info("💡 Tip: install something")
+    finally:
+        root.removeHandler(handler)
+    assert seen == ["Seed set to 0"]
+    assert all(not logging.getLogger(name).handlers for name in LIGHTNING_LOGGERS)

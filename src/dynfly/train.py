@@ -113,11 +113,25 @@ def _finish_wandb(loggers: list[Any]) -> None:
         wandb.finish()
 
 
+#: Lightning's loggers that install console handlers of their own on import
+LIGHTNING_LOGGERS = ("lightning", "lightning.pytorch", "lightning.fabric")
+
+
+def _not_an_advert(record: logging.LogRecord) -> bool:
+    """False for Lightning's "💡 Tip" lines (it advertises a hosted logger at every ``Trainer`` start)."""
+    return not record.getMessage().startswith("💡 Tip")
+
+
 def route_lightning_logs_through_hydra() -> None:
-    """Lightning adds its own console handlers; drop them so each message prints once, in Hydra's format,
-    and still reaches the run's log file."""
-    for name in ("lightning.pytorch", "lightning.fabric"):
-        logging.getLogger(name).handlers.clear()
+    """Lightning adds its own console handlers when imported; drop them so each message prints once, in Hydra's
+    format, and still reaches the run's log file (Lightning's tips are left out)."""
+    import lightning.pytorch  # noqa: F401  (the import installs the handlers removed here)
+
+    for name in LIGHTNING_LOGGERS:
+        logger = logging.getLogger(name)
+        logger.handlers.clear()
+        logger.propagate = True
+    logging.getLogger("lightning.pytorch.utilities.rank_zero").addFilter(_not_an_advert)
 
 
 @hydra.main(version_base="1.3", config_path="conf", config_name="train")
