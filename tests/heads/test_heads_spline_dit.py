@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+import logging
 import pickle
 
 import numpy as np
@@ -317,3 +318,13 @@ def test_torch_compile_equals_the_eager_sampler(conditioning: str) -> None:
     bf16 = head.generate(intent, noise=noise)
     fp32 = other.generate_eager(intent, noise=noise)
     assert 0 < (bf16 - fp32).abs().max().item() < BF16_RTOL * fp32.abs().max().item()
+
+
+def test_torch_compile_on_the_cpu_says_once_that_eager_is_faster_there(caplog) -> None:
+    """Building the compiled loop (compilation itself waits for the first call) warns on CPU weights, once."""
+    head = SplineDiTHead(CONTEXT_DIM, HORIZON, torch_compile=True, **TINY)
+    with caplog.at_level(logging.WARNING, logger="dynfly.heads.spline_dit"):
+        first = head._integrator()
+        assert head._integrator() is first
+    warnings = [r.getMessage() for r in caplog.records if r.name == "dynfly.heads.spline_dit"]
+    assert len(warnings) == 1 and "torch_compile=true on the CPU" in warnings[0]

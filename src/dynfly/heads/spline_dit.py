@@ -20,6 +20,7 @@ shape; the weights are then left unpacked, inductor lays them out itself).
 from __future__ import annotations
 
 import copy
+import logging
 from collections import OrderedDict
 from collections.abc import Callable
 
@@ -34,6 +35,8 @@ from dynfly.heads.spline_dit_net import SplineDiT
 from dynfly.motion import bspline, flow
 from dynfly.motion.losses import DynamicAwareLoss
 from dynfly.types import Intent
+
+log = logging.getLogger(__name__)
 
 #: accepted values of ``inference_dtype``.
 INFERENCE_DTYPES: dict[str, torch.dtype] = {"float32": torch.float32, "bfloat16": torch.bfloat16}
@@ -195,6 +198,12 @@ class SplineDiTHead(TrajectoryHead):
         if not self.torch_compile:
             return self._integrate
         if self._compiled_integrate is None:
+            if self.net.out.weight.device.type == "cpu":
+                log.warning(
+                    "head.torch_compile=true on the CPU: the compiled sampler runs without the pre-packed weights "
+                    "and native encoder blocks, and measured 2-3x slower than the eager one at batch 1 "
+                    "(python -m dynfly.bench --only sampling --compile); leave it off there"
+                )
             self._compiled_integrate = torch.compile(self._integrate, dynamic=False)
         return self._compiled_integrate
 
