@@ -19,6 +19,7 @@ from __future__ import annotations
 import copy
 import json
 import sys
+import warnings
 from pathlib import Path
 
 import torch
@@ -127,7 +128,13 @@ def _write(
     opset: int,
     meta: dict,
 ) -> None:
-    with torch.no_grad():
+    with torch.no_grad(), warnings.catch_warnings():
+        # the checks on the way read shapes that do not depend on the batch (control points, horizon, context
+        # width): constants in the traced program, as they should be (the tests run the files at another batch
+        # size than they were traced at)
+        warnings.simplefilter("ignore", torch.jit.TracerWarning)
+        # the torch.export-based ONNX exporter needs onnxscript; the TorchScript-based one is chosen on purpose
+        warnings.filterwarnings("ignore", message="You are using the legacy TorchScript-based ONNX export")
         if format == "torchscript":
             traced = torch.jit.trace(program, inputs, check_trace=False)
             torch.jit.save(traced, str(out), _extra_files={"dynfly.json": json.dumps(meta)})

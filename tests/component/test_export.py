@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+import warnings
 
 import numpy as np
 import pytest
@@ -63,7 +64,13 @@ def test_torchscript_matches_eager_without_dynfly(dit_ckpt, tmp_path):
 def test_onnx_matches_eager(dit_ckpt, tmp_path):
     ort = pytest.importorskip("onnxruntime")
     layer = MotionLayer.from_checkpoint(dit_ckpt)
-    path = export_mod.export(layer, tmp_path / "m.onnx", format="onnx", steps=4, opset=17)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        path = export_mod.export(layer, tmp_path / "m.onnx", format="onnx", steps=4, opset=17)
+    # the tracer's notes on batch-independent shape checks and on the exporter chosen are not the user's concern
+    # (torch's own use of its deprecated helpers, a DeprecationWarning hidden by default, may remain)
+    shown = [w for w in caught if w.category is not DeprecationWarning or "legacy" in str(w.message)]
+    assert [str(w.message)[:80] for w in shown] == []
     context, target, noise = _inputs(3)
     expected = layer.generate(context, target, steps=4, noise=noise).numpy()
     session = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
