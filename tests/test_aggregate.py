@@ -262,3 +262,24 @@ def test_callback_and_figure(tmp_path: Path) -> None:
 def test_not_a_sweep_dir(tmp_path: Path) -> None:
     with pytest.raises(FileNotFoundError, match=r"multirun\.yaml"):
         aggregate(tmp_path)
+
+
+@pytest.mark.parametrize("width", [60, 400])
+def test_printed_tables_fit_the_console_or_keep_the_full_columns(tmp_path: Path, width: int) -> None:
+    """A console too narrow for every column gets the Full ones, unfolded, and the Markdown file with the rest."""
+    import io
+
+    from rich.console import Console
+
+    from dynfly.aggregate.run import print_aggregate
+
+    result = aggregate(write_sweep(tmp_path), figure=False)
+    buffer = io.StringIO()
+    print_aggregate(result, Console(file=buffer, width=width))
+    text = buffer.getvalue()
+    markdown = result.written[0].parent / f"{next(iter(result.tables)).key}.md"
+    squeezed = "".join(text.split())  # the caption may wrap
+    narrow = width == 60
+    assert ("Hard" in text.replace("Easy / Hard", "")) == (not narrow)
+    assert ("".join(f"Full only; Easy / Hard in {markdown}".split()) in squeezed) == narrow
+    assert "15.00" in text and "Variant A" in text  # the cells and the row names are whole

@@ -73,7 +73,7 @@ def run_closed_loop(
     report = closed_loop_report(
         logs, eta=float(eval_cfg.ndtw_eta), success_radius=float(eval_cfg.success_radius)
     )
-    print_report(report)
+    print_report(report, where=str(Path(output_dir) / "metrics.json"))
     if int(eval_cfg.plot_episodes) > 0 and logs:
         from dynfly.sim.plots import plot_episodes
 

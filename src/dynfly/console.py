@@ -1,7 +1,8 @@
-"""The rich console every dynfly table prints to."""
+"""The rich console every dynfly table prints to, and the rule for tables wider than it."""
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 
@@ -14,3 +15,19 @@ def wide_console(console: Any = None) -> Any:
         return console
     console = Console()
     return console if console.is_terminal else Console(width=220)
+
+
+def print_within_width(console: Any, wide: Any, narrow: Callable[[], Any], note: str) -> None:
+    """Print the rich table ``wide`` where its columns fit ``console``'s width unwrapped; else ``narrow()`` (the same
+    rows, fewer columns), captioned with ``note`` (where the other columns are), so that no cell is folded."""
+    from rich.measure import Measurement
+
+    unbounded = console.options.update_width(
+        1 << 20
+    )  # measured against any width, not clamped to the console's
+    if Measurement.get(console, unbounded, wide).maximum <= console.width:
+        console.print(wide)
+        return
+    table = narrow()
+    table.caption = note
+    console.print(table)

@@ -68,3 +68,15 @@ def test_print_report_has_the_paper_columns() -> None:
         assert header in text
     assert "Test Unseen" in text and "Unseen Object" in text
     assert f"{np.float64(40.0):.2f}" in text  # test_seen NE full = (10 + 70) / 2
+
+
+def test_print_report_on_a_narrow_console_keeps_full_columns_unfolded_and_says_where_the_rest_are() -> None:
+    buffer = io.StringIO()
+    print_report(
+        closed_loop_report(logs()), console=Console(file=buffer, width=100), where="run/metrics.json"
+    )
+    text = buffer.getvalue()
+    assert "Easy" not in text.replace("Easy / Hard", "") and "Hard" not in text.replace("Easy / Hard", "")
+    assert text.count("Full only; Easy / Hard in run/metrics.json") == 2
+    assert f"{np.float64(40.0):.2f}" in text and "Unseen Object" in text  # cells and split names not folded
+    assert max(len(line) for line in text.splitlines()) <= 100

@@ -16,7 +16,7 @@ from dynfly.aggregate.jobs import SweepStatus, find_jobs, sweep_status
 from dynfly.aggregate.overrides import expected_jobs
 from dynfly.aggregate.rerun import rerun_commands
 from dynfly.aggregate.tables import build_table, group_jobs, render_figure, table_specs
-from dynfly.console import wide_console
+from dynfly.console import print_within_width, wide_console
 from dynfly.metrics.tables import ResultTable, to_rich, write_table
 
 
@@ -114,7 +114,13 @@ def print_aggregate(result: Aggregate, console: Any = None) -> None:
     """The tables, then the sweep's completeness: missing and failed jobs by overrides, and the rerun command."""
     console = wide_console(console)
     for table in result.tables:
-        console.print(to_rich(table))
+        where = f" in {result.written[0].parent / f'{table.key}.md'}" if result.written else ""
+        print_within_width(
+            console,
+            to_rich(table),
+            lambda table=table: to_rich(table, difficulties=("full",)),
+            f"Full only; Easy / Hard{where}",
+        )
     status = result.status
     expected = "?" if status.expected is None else str(len(status.expected))
     console.print(f"[bold]{len(status.done)}[/bold] of {expected} jobs finished in {result.sweep_dir}")

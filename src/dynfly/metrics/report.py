@@ -86,31 +86,45 @@ def format_value(value: Any, digits: int = 2) -> str:
     return f"{value:.{digits}f}"
 
 
-def print_report(report: Report, console: Any = None) -> None:
+def print_report(report: Report, console: Any = None, where: str = "metrics.json") -> None:
     """Print ``report`` as two rich tables like the paper's: navigation metrics and trajectory quality.
 
     Rows are splits, column groups Full / Easy / Hard, headers carry the better-direction arrow; ``n`` is shown
-    per group. ``console`` is a ``rich.console.Console`` (default: :func:`~dynfly.console.wide_console`).
+    per group. On a console too narrow for all three groups the Full group is printed, with a caption pointing to
+    ``where`` for the rest. ``console`` is a ``rich.console.Console`` (default:
+    :func:`~dynfly.console.wide_console`).
     """
-    from rich.table import Table
-
-    from dynfly.console import wide_console
+    from dynfly.console import print_within_width, wide_console
 
     console = wide_console(console)
     groups = (("Closed-loop navigation", NAVIGATION_METRICS, 2), ("Trajectory quality", QUALITY_METRICS, 3))
     for title, metrics, digits in groups:
-        table = Table(title=title, show_lines=False)
-        table.add_column("Split", style="bold")
-        for level in DIFFICULTIES:
-            label = DIFFICULTY_LABELS[level]
-            table.add_column(f"{label}\nn", justify="right")
-            for metric in metrics:
-                table.add_column(f"{label}\n{metric}{arrow(metric)}", justify="right")
-        for split, cells in report.items():
-            row = [SPLIT_LABELS.get(split, split)]
-            for level in DIFFICULTIES:
-                cell = cells[level]
-                row.append(str(int(cell["n"])))
-                row.extend(format_value(cell[m], digits) for m in metrics)
-            table.add_row(*row)
-        console.print(table)
+        print_within_width(
+            console,
+            _report_table(report, title, metrics, digits, DIFFICULTIES),
+            lambda title=title, metrics=metrics, digits=digits: _report_table(
+                report, title, metrics, digits, ("full",)
+            ),
+            f"Full only; Easy / Hard in {where}",
+        )
+
+
+def _report_table(report: Report, title: str, metrics, digits: int, levels) -> Any:
+    """One rich table of ``report``: a row per split, for each difficulty in ``levels`` its ``n`` and ``metrics``."""
+    from rich.table import Table
+
+    table = Table(title=title, show_lines=False)
+    table.add_column("Split", style="bold")
+    for level in levels:
+        label = DIFFICULTY_LABELS[level]
+        table.add_column(f"{label}\nn", justify="right")
+        for metric in metrics:
+            table.add_column(f"{label}\n{metric}{arrow(metric)}", justify="right")
+    for split, cells in report.items():
+        row = [SPLIT_LABELS.get(split, split)]
+        for level in levels:
+            cell = cells[level]
+            row.append(str(int(cell["n"])))
+            row.extend(format_value(cell[m], digits) for m in metrics)
+        table.add_row(*row)
+    return table

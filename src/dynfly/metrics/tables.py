@@ -12,7 +12,8 @@ from __future__ import annotations
 
 import csv
 import math
-from dataclasses import dataclass, field
+from collections.abc import Sequence
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -230,10 +231,13 @@ def _csv_float(value: Any) -> str:
     return "" if value is None or math.isnan(value) else repr(float(value))
 
 
-def to_rich(table: ResultTable) -> Any:
-    """A ``rich.table.Table`` of ``table`` (best values bold)."""
+def to_rich(table: ResultTable, difficulties: Sequence[str] | None = None) -> Any:
+    """A ``rich.table.Table`` of ``table`` (best values bold): every column, or those of ``difficulties`` alone
+    (e.g. ``("full",)``)."""
     from rich.table import Table
 
+    if difficulties is not None:
+        table = replace(table, columns=[c for c in table.columns if c[1] in difficulties])
     with_split = _several_splits(table)
     title = (
         table.title
