@@ -103,11 +103,19 @@ def _several_splits(table: ResultTable) -> bool:
     return len({c[0] for c in table.columns}) > 1
 
 
+def _title_split(table: ResultTable) -> str | None:
+    """The one split of a single-split table, for its title, unless the title already names it."""
+    if _several_splits(table):
+        return None
+    label = SPLIT_LABELS.get(table.columns[0][0], table.columns[0][0])
+    return None if label in table.title else label
+
+
 def to_markdown(table: ResultTable) -> str:
     """A GitHub Markdown table: one header row, a bold block-title row before each block."""
     with_split = _several_splits(table)
-    split_note = "" if with_split else f" ({SPLIT_LABELS.get(table.columns[0][0], table.columns[0][0])})"
-    lines = [f"### {table.title}{split_note}", ""]
+    split = _title_split(table)
+    lines = [f"### {table.title}" + (f" ({split})" if split else ""), ""]
     lines.append("| Method | " + " | ".join(column_header(c, with_split) for c in table.columns) + " |")
     lines.append("|:--|" + "--:|" * len(table.columns))
     for block in table.blocks:
@@ -239,12 +247,8 @@ def to_rich(table: ResultTable, difficulties: Sequence[str] | None = None) -> An
     if difficulties is not None:
         table = replace(table, columns=[c for c in table.columns if c[1] in difficulties])
     with_split = _several_splits(table)
-    title = (
-        table.title
-        if with_split
-        else f"{table.title} — {SPLIT_LABELS.get(table.columns[0][0], table.columns[0][0])}"
-    )
-    out = Table(title=title)
+    split = _title_split(table)
+    out = Table(title=f"{table.title} — {split}" if split else table.title)
     out.add_column("Method", style="bold")
     for column in table.columns:
         out.add_column(column_header(column, with_split).replace(" ", "\n", 1), justify="right")
