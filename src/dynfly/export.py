@@ -1,17 +1,19 @@
-"""Export a trained motion layer's whole sampler as one self-contained file (TorchScript or ONNX).
+"""Export a trained motion layer's whole sampler as one self-contained file (torch.export, TorchScript or ONNX).
 
-``python -m dynfly.export ckpt_path=run/checkpoints/last.ckpt format=torchscript|onnx out=motion.pt [steps=10]``
-``[batch=1] [opset=17]``
+``python -m dynfly.export ckpt_path=run/checkpoints/last.ckpt format=pt2|torchscript|onnx out=motion.pt2``
+``[steps=10] [tokens=M] [opset=17]``
 
 The exported program maps ``(context, target[, noise])`` -> ``waypoints``: every flow step, the B-spline decode
 included; ``noise`` is an input (none for deterministic heads), so a run is reproducible.
 
 - ``context``: float32 ``[B, D]`` (or ``[B, M, D]`` when the front-end emits tokens), ``target``: float32 ``[B, 3]``
   (body frame, metres), ``noise``: float32 ``[B, *noise_shape]`` (Spline-DiT: ``[B, n_ctrl, 3]``, standard normal);
-  ``waypoints``: float32 ``[B, T, 3]``, body frame. The batch size is dynamic.
-- TorchScript: ``torch.jit.load(out)(context, target, noise)``; the file carries ``dynfly.json`` (shapes, steps,
-  horizon) as an extra file. ONNX (opset >= 17): inputs / outputs named as above, e.g. with onnxruntime.
-Neither needs dynfly installed to run.
+  ``waypoints``: float32 ``[B, T, 3]``, body frame. The batch size is dynamic; the program runs float32 weights
+  (a head's ``inference_dtype`` is a setting of dynfly's own sampler).
+- pt2 (``torch.export``; TorchScript is deprecated from torch 2.13 on): ``torch.export.load(out).module()(context,
+  target, noise)``. TorchScript: ``torch.jit.load(out)(context, target, noise)``. Both files carry ``dynfly.json``
+  (shapes, steps, horizon) as an extra file. ONNX (opset >= 17): inputs / outputs named as above, e.g. with
+  onnxruntime. None needs dynfly installed to run.
 """
 
 from __future__ import annotations
@@ -30,7 +32,7 @@ from dynfly.heads.base import TrajectoryHead
 from dynfly.motion_layer import MotionLayer
 from dynfly.types import Intent
 
-FORMATS: tuple[str, ...] = ("torchscript", "onnx")
+FORMATS: tuple[str, ...] = ("pt2", "torchscript", "onnx")
 
 
 def noise_shape(head: TrajectoryHead) -> tuple[int, ...] | None:
@@ -82,7 +84,7 @@ def example_inputs(layer: MotionLayer, batch: int = 2, tokens: int | None = None
 def export(
     layer: MotionLayer,
     out: str | Path,
-    format: str = "torchscript",
+    format: str = "pt2",
     steps: int | None = None,
     tokens: int | None = None,
     opset: int = 17,
@@ -97,6 +99,8 @@ def export(
     layer = layer.cpu().eval()
     ns = noise_shape(layer.head)
     head = copy.deepcopy(layer.head).requires_grad_(False)  # the file's outputs need no autograd
+    if hasattr(head, "inference_dtype"):
+        head.inference_dtype = "float32"  # a portable program: bf16 copies are the eager sampler's choice
     program = SamplerProgram(head, steps, ns is not None).eval()
     inputs = example_inputs(layer, batch=2, tokens=tokens)
     names = ["context", "target", "noise"][: len(inputs)]
@@ -107,6 +111,7 @@ def export(
         "horizon": layer.horizon,
         "frame": "body: x forward, y right, z down, metres",
         "noise": "standard normal" if ns is not None else None,
+        "dtype": "float32",
     }
     fastpath = torch.backends.mha.get_fastpath_enabled()
     # heads built on nn.TransformerEncoderLayer (e.g. a plugin) would trace its fused inference kernel, which has
@@ -135,7 +140,11 @@ def _write(
         warnings.simplefilter("ignore", torch.jit.TracerWarning)
         # the torch.export-based ONNX exporter needs onnxscript; the TorchScript-based one is chosen on purpose
         warnings.filterwarnings("ignore", message="You are using the legacy TorchScript-based ONNX export")
-        if format == "torchscript":
+        if format == "pt2":
+            batch = torch.export.Dim("batch")
+            exported = torch.export.export(program, inputs, dynamic_shapes=tuple({0: batch} for _ in inputs))
+            torch.export.save(exported, out, extra_files={"dynfly.json": json.dumps(meta)})
+        elif format == "torchscript":
             traced = torch.jit.trace(program, inputs, check_trace=False)
             torch.jit.save(traced, str(out), _extra_files={"dynfly.json": json.dumps(meta)})
         else:
@@ -169,7 +178,7 @@ def main(argv: list[str] | None = None) -> Path:
     path = export(
         layer,
         args.out,
-        format=str(args.get("format", "torchscript")),
+        format=str(args.get("format", "pt2")),
         steps=args.get("steps"),
         tokens=tokens,
         opset=int(args.get("opset", 17)),

@@ -61,6 +61,41 @@ def test_torchscript_matches_eager_without_dynfly(dit_ckpt, tmp_path):
     np.testing.assert_allclose(np.load(tmp_path / "ts_out.npy"), expected.numpy(), atol=1e-5, rtol=1e-4)
 
 
+def test_pt2_matches_eager_at_any_batch_size_without_dynfly(dit_ckpt, tmp_path):
+    """The default format: a ``torch.export`` program, traced at batch 2, run at 1 and 5 where dynfly is absent;
+    a bf16 inference setting is not carried into the file (float32 weights)."""
+    layer = MotionLayer.from_checkpoint(dit_ckpt)
+    layer.head.inference_dtype = "bfloat16"
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        out = export_mod.export(layer, tmp_path / "m.pt2", steps=3)
+    assert [str(w.message)[:80] for w in caught if w.category is not DeprecationWarning] == []
+    layer.head.inference_dtype = "float32"
+    code = (
+        "import sys; sys.modules['dynfly'] = None\n"
+        "import json, numpy as np, torch\n"
+        "extra = {'dynfly.json': ''}\n"
+        f"program = torch.export.load({str(out)!r}, extra_files=extra).module()\n"
+        f"np.save({str(tmp_path / 'meta.npy')!r}, np.array(extra['dynfly.json']))\n"
+        "for b in (1, 5):\n"
+        f"    a = [torch.from_numpy(np.load({str(tmp_path)!r} + f'/{{n}}{{b}}.npy')) for n in ('ctx', 'tgt', 'noise')]\n"
+        f"    np.save({str(tmp_path)!r} + f'/out{{b}}.npy', program(*a).numpy())\n"
+    )
+    expected = {}
+    for batch in (1, 5):
+        context, target, noise = _inputs(batch)
+        expected[batch] = layer.generate(context, target, steps=3, noise=noise).numpy()
+        for name, value in (("ctx", context), ("tgt", target), ("noise", noise)):
+            np.save(tmp_path / f"{name}{batch}.npy", value.numpy())
+    subprocess.run([sys.executable, "-c", code], check=True, timeout=300)
+    for batch in (1, 5):
+        np.testing.assert_allclose(
+            np.load(tmp_path / f"out{batch}.npy"), expected[batch], atol=1e-5, rtol=1e-4
+        )
+    meta = json.loads(str(np.load(tmp_path / "meta.npy")))
+    assert meta["steps"] == 3 and meta["dtype"] == "float32" and meta["inputs"]["context"] == ["B", 16]
+
+
 def test_onnx_matches_eager(dit_ckpt, tmp_path):
     ort = pytest.importorskip("onnxruntime")
     layer = MotionLayer.from_checkpoint(dit_ckpt)
@@ -82,9 +117,12 @@ def test_onnx_matches_eager(dit_ckpt, tmp_path):
 def test_deterministic_head_exports_without_noise(tmp_path):
     path, _ = make_checkpoint(tmp_path / "mlp.ckpt", [*DATA, "front_end=oracle", "head=mlp", "loss=no_dyn"])
     layer = MotionLayer.from_checkpoint(path)
-    out = export_mod.export(layer, tmp_path / "mlp.pt")
     context, target, _ = _inputs(4)
-    torch.testing.assert_close(torch.jit.load(str(out))(context, target), layer.generate(context, target))
+    expected = layer.generate(context, target)
+    program = torch.export.load(export_mod.export(layer, tmp_path / "mlp.pt2")).module()  # the default format
+    torch.testing.assert_close(program(context, target), expected)
+    traced = torch.jit.load(str(export_mod.export(layer, tmp_path / "mlp.pt", format="torchscript")))
+    torch.testing.assert_close(traced(context, target), expected)
 
 
 def test_bad_export_arguments(dit_ckpt, tmp_path):

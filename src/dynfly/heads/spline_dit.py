@@ -187,9 +187,7 @@ class SplineDiTHead(TrajectoryHead):
             not self.torch_compile
             and self.net.out.weight.device.type == "cpu"
             and onednn_linear_available()
-            and not torch.jit.is_tracing()
-            and not torch.compiler.is_compiling()
-            and not torch.onnx.is_in_onnx_export()
+            and not _building_a_program()
         )
 
     # ---- internals -----------------------------------------------------------------------------------------
@@ -228,6 +226,9 @@ class SplineDiTHead(TrajectoryHead):
 
     def _time_embeddings(self, net: SplineDiT, steps: int, device: torch.device) -> tuple[Tensor, Tensor]:
         """The grid ``taus`` ``[K]`` and ``MLP_tau(Embed(taus))`` ``[K, d]``, cached per (steps, solver, device, dtype)."""
+        if torch.compiler.is_exporting():  # traced on fake tensors: nothing to cache, computed in the program
+            taus = flow.time_grid(steps, self.solver, device=device)
+            return taus, net.time_embedding(taus)
         key = (steps, self.solver, device, net.dtype)
         weights = _weights_key(self.net.mlp_tau)  # the cast copy follows these weights
         hit = self._time_cache.get(key)
@@ -290,6 +291,17 @@ class SplineDiTHead(TrajectoryHead):
         state = self.__dict__.copy()
         state.update(_cast_net=None, _time_cache={}, _graphs=OrderedDict(), _compiled_integrate=None)
         return state
+
+
+def _building_a_program() -> bool:
+    """True while the sampler is being traced, compiled or exported (TorchScript, torch.compile, torch.export,
+    ONNX), which need plain ATen ops: no pre-packed weights, no native calls."""
+    return (
+        torch.jit.is_tracing()
+        or torch.compiler.is_compiling()
+        or torch.compiler.is_exporting()
+        or torch.onnx.is_in_onnx_export()
+    )
 
 
 def _weights_key(module: nn.Module) -> tuple:
