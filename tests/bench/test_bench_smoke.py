@@ -61,6 +61,18 @@ def test_cheap_sections_in_process():
     assert fit["details"]["max_abs_diff_vs_scipy_m"] < 1e-4  # the batched labels are scipy's min-norm fit
 
 
+def test_training_section_keeps_lightnings_start_up_notes_out_of_the_report(caplog, capfd):
+    """The Trainer's "GPU available" / "Tip" lines would interleave with the bench's progress lines."""
+    import logging
+
+    with caplog.at_level(logging.INFO):
+        rows = run_sections(["training"], BenchSettings.smoke_run(), log=lambda _m: None)
+    assert [r.section for r in rows] == ["2 training"] and rows[0].value > 0
+    lightning = [r.getMessage() for r in caplog.records if r.name.startswith("lightning.pytorch")]
+    assert lightning == [] and "GPU available" not in "".join(capfd.readouterr())
+    assert logging.getLogger("lightning.pytorch").level == logging.INFO  # restored
+
+
 @pytest.mark.slow
 def test_smoke_cli_writes_every_row(tmp_path: Path, session_tmp: Path):
     out = tmp_path / "bench.json"

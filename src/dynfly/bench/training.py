@@ -10,6 +10,7 @@ at the first timed batch start and the last batch end). Target: Lightning >= 0.9
 from __future__ import annotations
 
 import copy
+import logging
 import statistics
 import time
 import warnings
@@ -94,26 +95,32 @@ def lightning_seconds(module, batches: list, warmup: int, trainer_cfg) -> float:
         def on_train_batch_end(self, trainer, pl_module, outputs, batch, batch_idx):
             clock["end"] = time.perf_counter()
 
-    trainer = pl.Trainer(
-        accelerator="cpu",
-        devices=1,
-        logger=False,
-        enable_checkpointing=False,
-        enable_progress_bar=False,
-        enable_model_summary=False,
-        max_steps=len(batches),
-        max_epochs=-1,
-        limit_val_batches=0,
-        num_sanity_val_steps=0,
-        precision=trainer_cfg.get("precision", "32-true"),
-        gradient_clip_val=trainer_cfg.get("gradient_clip_val"),
-        gradient_clip_algorithm=trainer_cfg.get("gradient_clip_algorithm", "norm"),
-        callbacks=[_Clock()],
-    )
-    loader = torch.utils.data.DataLoader(_ListDataset(batches), batch_size=None, shuffle=False)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        trainer.fit(module, train_dataloaders=loader)
+    lightning_log = logging.getLogger("lightning.pytorch")
+    level = lightning_log.level
+    lightning_log.setLevel(logging.WARNING)  # its start-up notes would interleave with the report
+    try:
+        trainer = pl.Trainer(
+            accelerator="cpu",
+            devices=1,
+            logger=False,
+            enable_checkpointing=False,
+            enable_progress_bar=False,
+            enable_model_summary=False,
+            max_steps=len(batches),
+            max_epochs=-1,
+            limit_val_batches=0,
+            num_sanity_val_steps=0,
+            precision=trainer_cfg.get("precision", "32-true"),
+            gradient_clip_val=trainer_cfg.get("gradient_clip_val"),
+            gradient_clip_algorithm=trainer_cfg.get("gradient_clip_algorithm", "norm"),
+            callbacks=[_Clock()],
+        )
+        loader = torch.utils.data.DataLoader(_ListDataset(batches), batch_size=None, shuffle=False)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            trainer.fit(module, train_dataloaders=loader)
+    finally:
+        lightning_log.setLevel(level)
     return clock["end"] - clock["start"]
 
 
