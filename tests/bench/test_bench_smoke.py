@@ -107,7 +107,11 @@ def test_smoke_cli_writes_every_row(tmp_path: Path, session_tmp: Path):
     } <= sampling
     if "batch-1 latency bf16" in sampling:  # the CPU multiplies bf16 natively
         assert {"batch-1 latency bf16 native blocks", "batch-16 latency bf16 native blocks"} <= sampling
-    loop = {r["name"]: r for r in data["rows"] if r["section"] == "5 closed loop"}
+    closed = [r for r in data["rows"] if r["section"] == "5 closed loop"]
+    loop = {r["name"]: r for r in closed if r["name"].startswith("lockstep")}
+    alone = {r["name"].split(", ", 2)[2]: r for r in closed if r["name"].startswith("the policy call alone")}
+    assert set(alone) == {name.split(", ", 1)[1] for name in loop if "model" in name}  # one per model row
+    assert all(r["target"] is None and r["details"]["call_ms_batch_1"] > 0 for r in alone.values())
     smoke = BenchSettings.smoke_run().repeats
     repeats = {name.split(", ", 1)[1]: r["details"]["repeats"] for name, r in loop.items()}
     assert repeats["the loop (expert policy)"] == smoke * LOOP_REPEATS_FACTOR  # the loop alone: more samples

@@ -10,7 +10,10 @@ expert's waypoints nudged by 1% of its output, so every episode lasts as long as
 observation assembly, flight, bookkeeping) without the model; where the CPU multiplies bf16 natively, a third
 flies the model with bf16 inference weights (``head.inference_dtype=bfloat16``; informative, no target). Rates
 are medians over repeated rollouts after a warm-up one (the loop alone :data:`LOOP_REPEATS_FACTOR` times as
-many), the two sides' rollouts interleaved. Target: lockstep >= 20x per episode-step.
+many), the two sides' rollouts interleaved. Target: lockstep >= 20x per episode-step. Beside each model row, the
+model's policy call alone at the lockstep batch against one episode's (observations recorded from the same world,
+calls interleaved): the model's own speedup from batching. A row with the model lies between that and the loop's
+ratio, weighted by their shares of a step, so it can pass 20x only if the model itself batches about that well.
 """
 
 from __future__ import annotations
@@ -26,6 +29,8 @@ TARGET = 20.0
 #: the loop alone takes a tenth of a second per pair of rollouts: it gets this many times the samples of the other
 #: sections (a steadier median; one slow single-episode sample moved its ratio by a fifth on a shared machine)
 LOOP_REPEATS_FACTOR = 3
+#: batch-1 policy calls per sample of the model-alone row, back to back
+SINGLE_CALLS = 8
 
 
 class NudgedExpertPolicy:
@@ -62,6 +67,50 @@ def _rollout_fn(world, policy, episodes, batch_size: int, s: BenchSettings, step
         steps[key] = int(sum(log.steps for log in logs))
 
     return fly
+
+
+class _Recorder:
+    """A policy that records the observation batch of its ``at``-th call (a copy) and flies the expert."""
+
+    def __init__(self, policy, at: int) -> None:
+        self.policy, self.at, self.calls, self.batch = policy, at, 0, None
+
+    def __call__(self, batch: dict[str, torch.Tensor]) -> torch.Tensor:
+        self.calls += 1
+        if self.calls == self.at:
+            self.batch = {k: v.clone() for k, v in batch.items()}
+        return self.policy(batch)
+
+
+def _model_alone_row(world, policy, episodes, s: BenchSettings, label: str, repeats: int) -> Row:
+    """The policy call alone at ``len(episodes)`` observations against one (``policy`` at batch 1): per-episode
+    calls per second and their ratio, the lockstep ratio the model would give were the loop free."""
+    from dynfly.sim.policies import ExpertPolicy
+
+    recorder = _Recorder(ExpertPolicy(), at=min(3, s.rollout_max_steps))  # a step with history, not the first
+    world.rollout(recorder, episodes, max_steps=s.rollout_max_steps, batch_size=len(episodes), progress=False)
+    if recorder.batch is None:
+        raise RuntimeError("closed-loop bench: the rollout ended before an observation batch was recorded")
+    many = recorder.batch
+    one = {k: v[:1].clone() for k, v in many.items()}
+
+    def ones() -> None:
+        """Back to back, as the one-at-a-time loop calls it (a lone call right after a large one runs cold)."""
+        for _ in range(SINGLE_CALLS):
+            policy(one)
+
+    t_ones, t_many = measure_interleaved([ones, lambda: policy(many)], repeats=repeats, warmup=2)
+    rows, t_one = next(iter(many.values())).shape[0], t_ones.seconds / SINGLE_CALLS
+    return speedup_row(
+        SECTION,
+        f"the policy call alone, batch {rows} vs 1, {label}",
+        rows / t_many.seconds,
+        "batch 1",
+        1.0 / t_one,
+        "ep-steps/s",
+        None,
+        details={"call_ms_batch_1": t_one * 1e3, f"call_ms_batch_{rows}": t_many.seconds * 1e3},
+    )
 
 
 def run(s: BenchSettings) -> list[Row]:
@@ -118,4 +167,6 @@ def run(s: BenchSettings) -> list[Row]:
                 },
             )
         )
+        if isinstance(policy, NudgedExpertPolicy):
+            rows.append(_model_alone_row(world, policy, lockstep, s, label, repeats))
     return rows
