@@ -130,3 +130,11 @@ def test_quality_section_reports_every_solver_and_step_count():
     }
     assert {r["name"] for r in rows} == expected
     assert all(r["unit"] == "m ADE" for r in rows)
+    for r in rows:  # the closed-loop test's splits, their first episodes, SR the mean of the episodes'
+        d = r["details"]
+        assert d["episodes"] == settings.quality_episodes * len(settings.quality_splits)
+        assert (
+            set(d["SR_by_split"]) == set(settings.quality_splits)
+            and d["max_steps"] == settings.quality_max_steps
+        )
+        assert d["SR"] == pytest.approx(sum(d["SR_by_split"].values()) / len(settings.quality_splits))

@@ -2,8 +2,10 @@
 
 For one model (``--ckpt PATH``, rebuilt from the config stored in the checkpoint; without it a tiny model of the
 default config is trained for ``quality_train_seconds`` first, and the rows say so) and every solver x steps:
-open-loop ADE on the val split (fixed noise), closed-loop SR / OSR on ``test_seen`` episodes, and the batch-1
-latency of ``plan``. Heads without a sampler (no ``solver`` attribute) get one row.
+open-loop ADE on the val split (fixed noise), closed-loop SR / OSR / NE on the closed-loop test's episodes (by
+default the three test splits at the config's ``eval.max_steps``, as ``train`` and ``evaluate`` fly them: SR over
+their 120 embedded episodes, and per split in the details), and the batch-1 latency of ``plan``. Heads without a
+sampler (no ``solver`` attribute) get one row.
 """
 
 from __future__ import annotations
@@ -11,6 +13,7 @@ from __future__ import annotations
 import time
 import warnings
 
+import numpy as np
 import torch
 
 from dynfly.bench.report import Row
@@ -82,7 +85,10 @@ def run(s: BenchSettings) -> list[Row]:
             break
     source = datamodule.source
     world = source.world()
-    episodes = source.episodes("test_seen")[: s.quality_episodes] if world is not None else []
+    splits = (
+        {split: source.episodes(split)[: s.quality_episodes] for split in s.quality_splits} if world else {}
+    )
+    max_steps = int(cfg.eval.max_steps) if s.quality_max_steps is None else s.quality_max_steps
     head = module.head
     solvers = s.quality_solvers if hasattr(head, "solver") else (None,)
     steps_list = s.quality_steps if hasattr(head, "solver") else (None,)
@@ -105,31 +111,42 @@ def run(s: BenchSettings) -> list[Row]:
                 ).seconds
             details = {"ADE_m": ade, "batch1_latency_ms": latency * 1e3, "origin": origin}
             note = f"batch-1 {latency * 1e3:.2f} ms"
-            if episodes:
+            if splits:
                 torch.manual_seed(0)
-                logs = world.rollout(
-                    module_policy(module, steps),
-                    episodes,
-                    max_steps=s.quality_max_steps,
-                    execute=int(cfg.eval.execute),
-                    stop_distance=float(cfg.eval.stop_distance),
-                    batch_size=len(episodes),
-                    history=int(datamodule.history),
-                    horizon=int(cfg.horizon),
-                    split="test_seen",
-                    progress=False,
-                )
-                nav = navigation_values(logs, float(cfg.eval.ndtw_eta), float(cfg.eval.success_radius))
+                logs = {
+                    split: world.rollout(
+                        module_policy(module, steps),
+                        episodes,
+                        max_steps=max_steps,
+                        execute=int(cfg.eval.execute),
+                        stop_distance=float(cfg.eval.stop_distance),
+                        batch_size=int(cfg.eval.batch_size),
+                        history=int(datamodule.history),
+                        horizon=int(cfg.horizon),
+                        split=split,
+                        progress=False,
+                    )
+                    for split, episodes in splits.items()
+                }
+                nav = {
+                    split: navigation_values(
+                        split_logs, float(cfg.eval.ndtw_eta), float(cfg.eval.success_radius)
+                    )
+                    for split, split_logs in logs.items()
+                }
+                every = {k: np.concatenate([v[k] for v in nav.values()]) for k in ("SR", "OSR", "NE")}
+                episodes = int(every["SR"].size)
                 details.update(
                     {
-                        "SR": float(nav["SR"].mean()),
-                        "OSR": float(nav["OSR"].mean()),
-                        "NE_m": float(nav["NE"].mean()),
-                        "episodes": len(logs),
-                        "max_steps": s.quality_max_steps,
+                        "SR": float(every["SR"].mean()),
+                        "OSR": float(every["OSR"].mean()),
+                        "NE_m": float(every["NE"].mean()),
+                        "SR_by_split": {split: float(v["SR"].mean()) for split, v in nav.items()},
+                        "episodes": episodes,
+                        "max_steps": max_steps,
                     }
                 )
-                note += f", SR {details['SR']:.1f}%, OSR {details['OSR']:.1f}% ({len(logs)} episodes)"
+                note += f", SR {details['SR']:.1f}%, OSR {details['OSR']:.1f}% ({episodes} episodes)"
             label = "head default" if solver is None else f"{solver} {steps} steps"
             rows.append(Row(SECTION, label, ade, "m ADE", note=note, details=details))
     if original is not None:

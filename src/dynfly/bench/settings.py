@@ -65,9 +65,12 @@ class BenchSettings:
     quality_steps: tuple[int, ...] = (1, 2, 4, 10)
     quality_solvers: tuple[str, ...] = ("euler", "midpoint", "heun")
     quality_train_seconds: float = 30.0
-    quality_episodes: int = 16
+    #: the closed-loop test's splits and, per split, its first episodes (None: all) and model steps (None: the
+    #: config's ``eval.max_steps``): by default exactly the test ``train`` / ``evaluate`` run
+    quality_splits: tuple[str, ...] = ("test_seen", "unseen_map", "unseen_object")
+    quality_episodes: int | None = None
     quality_val_samples: int = 512
-    quality_max_steps: int = 60
+    quality_max_steps: int | None = None
 
     @classmethod
     def full(cls, **overrides) -> BenchSettings:
@@ -112,6 +115,7 @@ class BenchSettings:
             quality_steps=(1, 2),
             quality_solvers=("euler", "heun"),
             quality_train_seconds=2.0,
+            quality_splits=("test_seen", "unseen_map"),
             quality_episodes=2,
             quality_val_samples=32,
             quality_max_steps=4,
