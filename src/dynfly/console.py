@@ -22,9 +22,8 @@ def print_within_width(console: Any, wide: Any, narrow: Callable[[], Any], note:
     rows, fewer columns), captioned with ``note`` (where the other columns are), so that no cell is folded."""
     from rich.measure import Measurement
 
-    unbounded = console.options.update_width(
-        1 << 20
-    )  # measured against any width, not clamped to the console's
+    # measured against any width: at the console's own, rich clamps the maximum to it
+    unbounded = console.options.update_width(1 << 20)
     if Measurement.get(console, unbounded, wide).maximum <= console.width:
         console.print(wide)
         return

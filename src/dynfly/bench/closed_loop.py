@@ -70,7 +70,7 @@ def _rollout_fn(world, policy, episodes, batch_size: int, s: BenchSettings, step
 
 
 class _Recorder:
-    """A policy that records the observation batch of its ``at``-th call (a copy) and flies the expert."""
+    """A policy that records the observation batch of its ``at``-th call (a copy) and flies ``policy``."""
 
     def __init__(self, policy, at: int) -> None:
         self.policy, self.at, self.calls, self.batch = policy, at, 0, None
