@@ -161,7 +161,8 @@ def _write(
 
 
 def main(argv: list[str] | None = None) -> Path:
-    """``key=value`` arguments: ckpt_path, out, format (pt2, torchscript or onnx), steps, tokens (context tokens M), opset."""
+    """``key=value`` arguments: ckpt_path, out, format (pt2, torchscript or onnx), steps, tokens (context tokens
+    M), opset."""
     args = OmegaConf.from_cli(list(sys.argv[1:] if argv is None else argv))
     known = {"ckpt_path", "out", "format", "steps", "tokens", "opset"}
     unknown = sorted(set(args) - known)

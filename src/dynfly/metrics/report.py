@@ -109,7 +109,9 @@ def print_report(report: Report, console: Any = None, where: str = "metrics.json
         )
 
 
-def _report_table(report: Report, title: str, metrics, digits: int, levels) -> Any:
+def _report_table(
+    report: Report, title: str, metrics: Sequence[str], digits: int, levels: Sequence[str]
+) -> Any:
     """One rich table of ``report``: a row per split, for each difficulty in ``levels`` its ``n`` and ``metrics``."""
     from rich.table import Table
 
