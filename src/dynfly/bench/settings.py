@@ -43,6 +43,8 @@ class BenchSettings:
     # 2. training
     train_steps: int = 20
     train_warmup_steps: int = 3
+    #: alternating plain / Lightning runs, each side's median taken (two gave ratios 0.92-1.06 on a quiet machine)
+    train_rounds: int = 5
     train_overrides: tuple[str, ...] = ()
     # 3. DTW
     dtw_short_pairs: int = 20000
@@ -93,6 +95,7 @@ class BenchSettings:
             copy_bytes=16 << 20,
             train_steps=6,
             train_warmup_steps=2,
+            train_rounds=1,
             train_overrides=(
                 "size.hidden_dim=32",
                 "size.depth=1",

@@ -133,9 +133,8 @@ def run(s: BenchSettings) -> list[Row]:
     torch.manual_seed(0)
     initial = build_module(cfg)
     clip = cfg.trainer.get("gradient_clip_val")
-    rounds = 1 if s.smoke else 2
     plain, light = [], []
-    for _ in range(rounds):
+    for _ in range(s.train_rounds):
         torch.manual_seed(0)
         plain.append(
             s.train_steps / plain_loop_seconds(copy.deepcopy(initial), batches, s.train_warmup_steps, clip)
