@@ -11,3 +11,9 @@ seed: 0
 ckpt_path: ???
 policy: model
 data: null
+# The sampler's inference fast paths for this evaluation (null: as the checkpoint's run had them), e.g.
+# `inference.dtype=bfloat16` or, on CUDA, `inference.cuda_graph=true`; see train.yaml.
+inference:
+  dtype: null
+  cuda_graph: null
+  torch_compile: null

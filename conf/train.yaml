@@ -30,3 +30,11 @@ ckpt_path: null
 policy: model
 # Run the closed-loop test of the final checkpoint after training (needs a source with a world).
 closed_loop: true
+# The sampler's inference fast paths, read by the heads that have them (the Spline-DiT); `head.inference_dtype`,
+# `head.cuda_graph` and `head.torch_compile` set the same for one head. dtype: float32 | bfloat16 (a bf16 weight
+# copy for generate); cuda_graph: replay the whole sampler as one CUDA graph on CUDA inputs; torch_compile: the
+# sampler loop under torch.compile (the first call per batch shape compiles; slower than eager on CPUs).
+inference:
+  dtype: float32
+  cuda_graph: false
+  torch_compile: false

@@ -109,3 +109,35 @@ def test_debug_fast_shrinks_only_the_embedded_world(data: str, tmp_path) -> None
         if data == "embedded":
             assert source.n_maps == 3 and source.episodes.train == 6
         assert cfg.data.max_train_samples == 96
+
+
+def test_the_inference_node_sets_the_heads_fast_paths_and_a_head_setting_wins(tmp_path) -> None:
+    """``inference.*`` reaches the Spline-DiT's constructor; ``head.<attribute>`` still sets one head's own."""
+    with composed(["inference.dtype=bfloat16", "inference.torch_compile=true"], output_dir=tmp_path) as cfg:
+        head = build_head(cfg)
+    assert (head.inference_dtype, head.cuda_graph, head.torch_compile) == ("bfloat16", False, True)
+    with composed(["inference.dtype=bfloat16", "head.inference_dtype=float32"], output_dir=tmp_path) as cfg:
+        assert build_head(cfg).inference_dtype == "float32"
+    with composed([], output_dir=tmp_path) as cfg:
+        head = build_head(cfg)
+    assert (head.inference_dtype, head.cuda_graph, head.torch_compile) == ("float32", False, False)
+
+
+def test_inference_settings_on_a_built_head_name_what_cannot_work(tmp_path) -> None:
+    from dynfly.heads.inference import apply_inference_settings
+
+    with composed(["head=spline_dit"], output_dir=tmp_path) as cfg:
+        dit = build_head(cfg)
+    settings = {"dtype": "bfloat16", "cuda_graph": None, "torch_compile": None}
+    assert (
+        apply_inference_settings(dit, settings) == {"dtype": "bfloat16"} and dit.inference_dtype == "bfloat16"
+    )
+    with pytest.raises(ConfigError, match=r"inference.dtype='float16': unknown; known: float32, bfloat16"):
+        apply_inference_settings(dit, {"dtype": "float16"})
+    with pytest.raises(ConfigError, match=r"inference.graphs=True: unknown setting; known: dtype"):
+        apply_inference_settings(dit, {"graphs": True})
+    with composed(["head=mlp"], output_dir=tmp_path) as cfg:
+        mlp = build_head(cfg)
+    with pytest.raises(ConfigError, match=r"inference.dtype='bfloat16': the MLPHead has no inference_dtype"):
+        apply_inference_settings(mlp, {"dtype": "bfloat16"})
+    assert apply_inference_settings(mlp, {"dtype": None}) == {}  # nothing asked, nothing checked

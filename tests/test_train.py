@@ -64,7 +64,23 @@ def test_evaluate_rebuilds_the_model_from_the_checkpoint(base_run, tmp_path) -> 
     ) as cfg:
         metrics = evaluate(cfg)
     assert set(metrics["closed_loop"]["test_seen"]["full"]) >= PAPER_METRICS
-    assert json.loads((tmp_path / "metrics.json").read_text())["global_step"] == first["global_step"]
+    written = json.loads((tmp_path / "metrics.json").read_text())
+    assert written["global_step"] == first["global_step"] and written["inference"] == {}
+
+
+def test_evaluate_takes_the_samplers_inference_settings(base_run, tmp_path) -> None:
+    """``inference.dtype=bfloat16`` evaluates a float32 run's checkpoint with bf16 weights, and says so."""
+    _, first = base_run
+    overrides = [f"ckpt_path={first['checkpoint']}", "eval.max_episodes=2", "eval.max_steps=8"]
+    with composed(
+        [*overrides, "eval.splits=[test_seen]", "inference.dtype=bfloat16"],
+        config_name="eval",
+        output_dir=tmp_path,
+    ) as cfg:
+        metrics = evaluate(cfg)
+    assert metrics["inference"] == {"dtype": "bfloat16"}
+    assert json.loads((tmp_path / "metrics.json").read_text())["inference"] == {"dtype": "bfloat16"}
+    assert set(metrics["closed_loop"]["test_seen"]["full"]) >= PAPER_METRICS
 
 
 @pytest.mark.parametrize("head", ["fixed", "random"])

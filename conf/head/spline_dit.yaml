@@ -14,8 +14,9 @@ solver: euler           # euler | midpoint | heun
 conditioning: add       # add (the paper's) | adaln (DiT adaLN-Zero)
 fit_method: pinv        # pseudo-labels: pinv (minimum norm) | ridge | smooth
 fit_weight: 1.0e-3      # regularisation weight of ridge / smooth
-inference_dtype: float32  # float32 | bfloat16 (a bf16 weight copy for generate)
+# the inference fast paths follow the primary config's `inference` node (see train.yaml) unless set here
+inference_dtype: ${oc.select:inference.dtype,float32}  # float32 | bfloat16 (a bf16 weight copy for generate)
 # (on AVX-512 CPUs generate's encoder blocks run as fused native calls; DYNFLY_NATIVE=0 in the environment turns them off)
-cuda_graph: false       # replay the whole sampler as one CUDA graph on CUDA inputs
-torch_compile: false    # torch.compile the sampler loop (the first call per batch shape compiles: ~1 min on a CPU)
+cuda_graph: ${oc.select:inference.cuda_graph,false}  # replay the whole sampler as one CUDA graph on CUDA inputs
+torch_compile: ${oc.select:inference.torch_compile,false}  # torch.compile the sampler loop (~1 min per batch shape on a CPU)
 time_scale: 1000.0      # tau in [0, 1] is scaled by this before the sinusoidal embedding

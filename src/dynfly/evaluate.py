@@ -1,7 +1,10 @@
-"""``python -m dynfly.evaluate ckpt_path=PATH [eval.*=...]``: the closed-loop test of any dynfly checkpoint.
+"""``python -m dynfly.evaluate ckpt_path=PATH [eval.*=...] [inference.*=...]``: the closed-loop test of any dynfly
+checkpoint.
 
 The front-end, head and data source are rebuilt from the resolved config stored inside the checkpoint
-(``data=...`` on the command line replaces the stored data config). Results go to ``metrics.json`` in the run dir.
+(``data=...`` on the command line replaces the stored data config; ``inference.dtype`` / ``cuda_graph`` /
+``torch_compile`` set the head's sampler fast paths for this evaluation). Results go to ``metrics.json`` in the run
+dir, with the inference settings applied.
 """
 
 from __future__ import annotations
@@ -31,6 +34,7 @@ def evaluate(cfg: DictConfig) -> dict[str, Any]:
 
     from dynfly.build import build_datamodule, build_module
     from dynfly.closed_loop import module_policy, run_closed_loop
+    from dynfly.heads.inference import apply_inference_settings
     from dynfly.run_info import git_revision, write_metrics
     from dynfly.train import output_dir
 
@@ -39,6 +43,9 @@ def evaluate(cfg: DictConfig) -> dict[str, Any]:
         run_cfg.data = cfg.data
     module = build_module(run_cfg)
     module.load_state_dict(checkpoint["state_dict"])
+    inference = apply_inference_settings(module.head, cfg.get("inference"))
+    if inference:
+        log.info("inference settings for this evaluation: %s", inference)
     datamodule = build_datamodule(run_cfg)
     out = output_dir(cfg)
     pl.seed_everything(int(cfg.seed), workers=True)
@@ -53,6 +60,7 @@ def evaluate(cfg: DictConfig) -> dict[str, Any]:
         "ckpt_path": str(cfg.ckpt_path),
         "global_step": int(checkpoint.get("global_step", 0)),
         "options": run_cfg.get("options", {}),
+        "inference": inference,
         "git_revision": git_revision(),
         "closed_loop": closed,
     }

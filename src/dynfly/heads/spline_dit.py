@@ -30,6 +30,7 @@ from torch import Tensor, nn
 
 from dynfly.heads.base import TrajectoryHead, check_expert, head_inputs
 from dynfly.heads.graphed_sampler import GraphedSampler
+from dynfly.heads.inference import INFERENCE_DTYPES
 from dynfly.heads.layers import onednn_linear_available
 from dynfly.heads.spline_dit_net import SplineDiT
 from dynfly.motion import bspline, flow
@@ -38,8 +39,6 @@ from dynfly.types import Intent
 
 log = logging.getLogger(__name__)
 
-#: accepted values of ``inference_dtype``.
-INFERENCE_DTYPES: dict[str, torch.dtype] = {"float32": torch.float32, "bfloat16": torch.bfloat16}
 #: captured CUDA graphs kept per head (oldest dropped first).
 MAX_GRAPHS = 8
 
@@ -198,7 +197,7 @@ class SplineDiTHead(TrajectoryHead):
         if self._compiled_integrate is None:
             if self.net.out.weight.device.type == "cpu":
                 log.warning(
-                    "head.torch_compile=true on the CPU: the compiled sampler runs without the pre-packed weights "
+                    "inference.torch_compile=true on the CPU: the compiled sampler runs without the pre-packed weights "
                     "and native encoder blocks, and measured 2-3x slower than the eager one at batch 1 "
                     "(python -m dynfly.bench --only sampling --compile); leave it off there"
                 )
