@@ -272,6 +272,39 @@ def test_cuda_graph_equals_the_fast_path(inference_dtype: str, conditioning: str
     assert len(head._graphs) == 1
 
 
+@pytest.mark.parametrize("conditioning", ["add", "adaln"])
+@pytest.mark.parametrize("solver", ["euler", "heun"])
+def test_the_captured_sampler_exports_so_it_reads_nothing_on_the_host(conditioning: str, solver: str) -> None:
+    """What a CUDA graph capture of the sampler needs, checked without a GPU: ``torch.export`` traces the function
+    the graph captures (:meth:`SplineDiTHead.sample_control_points`) on symbolic shapes, so a host read
+    (``.item()``), a branch on a tensor's value or a shape-dependent branch on the batch would fail it; the
+    exported program, traced at batch 5, matches eager at batch 2."""
+
+    class Sampler(torch.nn.Module):
+        def __init__(self, head: SplineDiTHead) -> None:
+            super().__init__()
+            self.head = head
+
+        def forward(self, context: torch.Tensor, target: torch.Tensor, noise: torch.Tensor) -> torch.Tensor:
+            return self.head.sample_control_points(context, target, noise, 3)
+
+    head = _randomised(SplineDiTHead(CONTEXT_DIM, HORIZON, conditioning=conditioning, solver=solver, **TINY))
+    intent, noise = _intent(tokens=None), _noise()
+    batch = torch.export.Dim("batch")
+    with torch.no_grad():
+        exported = torch.export.export(
+            Sampler(head), (intent.context, intent.target, noise), dynamic_shapes=({0: batch},) * 3
+        )
+        reads = [
+            n for n in exported.graph.nodes if str(n.target).startswith(("aten.item", "aten._local_scalar"))
+        ]
+        assert reads == []  # a host read that export could carry symbolically is still a sync on CUDA
+        program = exported.module()
+        small, small_noise = _intent(batch=2, tokens=None, seed=4), _noise(batch=2, seed=5)
+        expected = head.sample_control_points(small.context, small.target, small_noise, 3)
+    torch.testing.assert_close(program(small.context, small.target, small_noise), expected, atol=1e-5, rtol=0)
+
+
 @needs_cuda
 def test_fast_sampler_makes_no_host_synchronisation() -> None:
     head = _randomised(SplineDiTHead(CONTEXT_DIM, HORIZON, conditioning="adaln", **TINY)).cuda()
