@@ -246,7 +246,7 @@ def test_outputs_mark_the_best(tmp_path: Path) -> None:
 def test_without_a_table_block_rows_are_named_by_overrides(tmp_path: Path) -> None:
     result = aggregate(write_sweep(tmp_path, with_table=False), figure=False)
     labels = [r.label for r in result.tables[0].blocks[0].rows]
-    assert labels == ["+experiment=a, debug=fast", "+experiment=b, debug=fast"]
+    assert labels == ["+experiment=a", "+experiment=b"]  # by what tells them apart (both have debug=fast)
     assert len(result.tables[0].blocks) == 1
 
 
@@ -283,3 +283,19 @@ def test_printed_tables_fit_the_console_or_keep_the_full_columns(tmp_path: Path,
     assert ("Hard" in text.replace("Easy / Hard", "")) == (not narrow)
     assert ("".join(f"Full only; Easy / Hard in {markdown}".split()) in squeezed) == narrow
     assert "15.00" in text and "Variant A" in text  # the cells and the row names are whole
+
+
+def test_an_evaluate_sweep_names_the_data_its_checkpoints_report(tmp_path: Path) -> None:
+    """``python -m dynfly.evaluate -m ckpt_path=... eval.steps=1,2`` has no ``data`` choice of its own: the table's
+    block is named after the data the jobs' checkpoints were trained on, where they agree."""
+    from dynfly.aggregate.jobs import Job
+    from dynfly.aggregate.run import _dataset_name
+
+    def job(data: str | None) -> Job:
+        return Job(tmp_path, (), {"options": {"data": data}} if data else {}, "ok")
+
+    bare = OmegaConf.create({"hydra": {"runtime": {"choices": {}}}})
+    assert _dataset_name(bare, None, [job("embedded"), job("embedded"), job(None)]) == "embedded"
+    assert _dataset_name(bare, None, [job("embedded"), job("openuav")]) == "unknown data"
+    chosen = OmegaConf.create({"hydra": {"runtime": {"choices": {"data": "features"}}}})
+    assert _dataset_name(chosen, None, [job("embedded")]) == "features"

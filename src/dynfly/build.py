@@ -99,11 +99,16 @@ def build_module(cfg: DictConfig):
 
 
 def resolved_config(cfg: DictConfig) -> dict:
-    """The config as a plain dict, interpolations resolved, ``hydra`` dropped (stored in every checkpoint).
+    """The config as a plain dict, interpolations resolved, ``hydra`` dropped (stored in every checkpoint), with the
+    run's config-group choices under ``options`` where Hydra runs it (``{"head": "spline_dit", ...}``, as
+    ``metrics.json`` has them: ``evaluate`` reports them for the checkpoint).
 
     A node that cannot resolve outside a Hydra run (``paths.output_dir`` under the compose API) is kept unresolved.
     """
-    out: dict = {}
+    from dynfly.run_info import hydra_choices
+
+    choices = hydra_choices()
+    out: dict = {"options": choices} if choices else {}
     for key in cfg:
         if key == "hydra":
             continue

@@ -59,7 +59,7 @@ def evaluate(cfg: DictConfig) -> dict[str, Any]:
         "seed": int(cfg.seed),
         "ckpt_path": str(cfg.ckpt_path),
         "global_step": int(checkpoint.get("global_step", 0)),
-        "options": run_cfg.get("options", {}),
+        "options": OmegaConf.to_container(run_cfg.options) if run_cfg.get("options") else {},
         "inference": inference,
         "git_revision": git_revision(),
         "closed_loop": closed,

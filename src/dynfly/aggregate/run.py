@@ -12,7 +12,7 @@ from typing import Any
 
 from omegaconf import DictConfig, OmegaConf
 
-from dynfly.aggregate.jobs import SweepStatus, find_jobs, sweep_status
+from dynfly.aggregate.jobs import Job, SweepStatus, find_jobs, sweep_status
 from dynfly.aggregate.overrides import expected_jobs
 from dynfly.aggregate.rerun import rerun_commands
 from dynfly.aggregate.tables import build_table, group_jobs, render_figure, table_specs
@@ -51,7 +51,7 @@ def aggregate(
     status = sweep_status(jobs, expected_jobs(multirun))
     config = multirun.get("dynfly_table")
     groups = group_jobs(status, config.get("rows") if config is not None else None)
-    dataset = _dataset_name(multirun, config)
+    dataset = _dataset_name(multirun, config, jobs)
     tables = [build_table(spec, groups, dataset) for spec in table_specs(config, jobs)]
     written: list[Path] = []
     for table in tables:
@@ -67,11 +67,18 @@ def aggregate(
     return Aggregate(sweep_dir, status, tables, written, rerun)
 
 
-def _dataset_name(multirun: DictConfig, config: DictConfig | None) -> str:
+def _dataset_name(multirun: DictConfig, config: DictConfig | None, jobs: Sequence[Job]) -> str:
+    """The sweep table's ``dataset``, else the sweep's ``data`` choice, else the one its jobs report (an
+    ``evaluate`` sweep's checkpoints), else "unknown data"."""
     if config is not None and config.get("dataset"):
         return str(config.get("dataset"))
     choice = OmegaConf.select(multirun, "hydra.runtime.choices.data")
-    return str(choice) if choice else "unknown data"
+    if choice:
+        return str(choice)
+    reported = {
+        str(j.result["options"]["data"]) for j in jobs if (j.result or {}).get("options", {}).get("data")
+    }
+    return reported.pop() if len(reported) == 1 else "unknown data"
 
 
 def _summary(status: SweepStatus, tables: Sequence[ResultTable], rerun: list[list[str]]) -> dict:

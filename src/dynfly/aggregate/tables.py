@@ -71,8 +71,11 @@ def group_jobs(status: SweepStatus, row_spec: DictConfig | dict | None) -> list[
             extra = [o for o in key if o not in shared]
             name = f"{label} [{', '.join(extra)}]" if extra else label
             groups.append(Group(name, key, by_key[key]))
+    # rows without a name are named by the overrides that tell them apart (all of them where only one is left)
+    common = set.intersection(*(set(k) for k in unlabelled)) if len(unlabelled) > 1 else set()
     for key in unlabelled:
-        groups.append(Group(", ".join(key) or "(no overrides)", key, by_key[key]))
+        own = [o for o in key if o not in common]
+        groups.append(Group(", ".join(own) or "(no overrides)", key, by_key[key]))
     return groups
 
 

@@ -249,7 +249,9 @@ def to_rich(table: ResultTable, difficulties: Sequence[str] | None = None) -> An
     with_split = _several_splits(table)
     split = _title_split(table)
     out = Table(title=f"{table.title} — {split}" if split else table.title)
-    out.add_column("Method", style="bold")
+    labels = [row.label for block in table.blocks for row in block.rows]
+    # the row names stay readable however many columns share the rest of the width
+    out.add_column("Method", style="bold", min_width=min(max(map(len, labels), default=6), 32))
     for column in table.columns:
         out.add_column(column_header(column, with_split).replace(" ", "\n", 1), justify="right")
     for b, block in enumerate(table.blocks):
