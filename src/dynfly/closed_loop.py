@@ -28,6 +28,35 @@ def module_policy(module, steps: int | None = None) -> Policy:
     return policy
 
 
+def fly_splits(
+    world, source, policy: Policy, eval_cfg: DictConfig, horizon: int, history: int, progress: bool = True
+) -> list:
+    """The :class:`~dynfly.types.EpisodeLog` of every episode of ``eval_cfg.splits`` (the first
+    ``eval_cfg.max_episodes`` of each, where set) flown by ``policy`` in ``world`` with ``eval_cfg``'s flight
+    settings, split by split, in order; a split without episodes is skipped with a warning."""
+    logs = []
+    for split in eval_cfg.splits:
+        episodes = source.episodes(split)
+        if eval_cfg.max_episodes is not None:
+            episodes = episodes[: int(eval_cfg.max_episodes)]
+        if not episodes:
+            log.warning("split %s has no episodes; skipped", split)
+            continue
+        logs += world.rollout(
+            policy,
+            episodes,
+            max_steps=int(eval_cfg.max_steps),
+            execute=int(eval_cfg.execute),
+            stop_distance=float(eval_cfg.stop_distance),
+            batch_size=int(eval_cfg.batch_size),
+            history=history,
+            horizon=horizon,
+            split=split,
+            progress=progress,
+        )
+    return logs
+
+
 def run_closed_loop(
     source,
     policy: Policy | None,
@@ -49,27 +78,9 @@ def run_closed_loop(
     if world is None:
         log.warning("data source %r has no closed-loop world; skipping the closed-loop test", source.name)
         return {}
-    if policy is None:
-        policy = world.expert_policy
-    logs = []
-    for split in eval_cfg.splits:
-        episodes = source.episodes(split)
-        if eval_cfg.max_episodes is not None:
-            episodes = episodes[: int(eval_cfg.max_episodes)]
-        if not episodes:
-            log.warning("split %s has no episodes; skipped", split)
-            continue
-        logs += world.rollout(
-            policy,
-            episodes,
-            max_steps=int(eval_cfg.max_steps),
-            execute=int(eval_cfg.execute),
-            stop_distance=float(eval_cfg.stop_distance),
-            batch_size=int(eval_cfg.batch_size),
-            history=history,
-            horizon=horizon,
-            split=split,
-        )
+    logs = fly_splits(
+        world, source, world.expert_policy if policy is None else policy, eval_cfg, horizon, history
+    )
     report = closed_loop_report(
         logs, eta=float(eval_cfg.ndtw_eta), success_radius=float(eval_cfg.success_radius)
     )

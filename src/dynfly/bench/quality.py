@@ -15,6 +15,7 @@ import warnings
 
 import numpy as np
 import torch
+from omegaconf import OmegaConf
 
 from dynfly.bench.report import Row
 from dynfly.bench.settings import BenchSettings
@@ -65,7 +66,7 @@ def train_tiny(s: BenchSettings):
 
 def run(s: BenchSettings) -> list[Row]:
     from dynfly.build import build_datamodule
-    from dynfly.closed_loop import module_policy
+    from dynfly.closed_loop import fly_splits, module_policy
     from dynfly.data import schema
     from dynfly.metrics.navigation import navigation_values
     from dynfly.metrics.open_loop import OpenLoopError
@@ -85,10 +86,12 @@ def run(s: BenchSettings) -> list[Row]:
             break
     source = datamodule.source
     world = source.world()
-    splits = (
-        {split: source.episodes(split)[: s.quality_episodes] for split in s.quality_splits} if world else {}
-    )
     max_steps = int(cfg.eval.max_steps) if s.quality_max_steps is None else s.quality_max_steps
+    # the closed-loop test as train / evaluate fly it, on the bench's splits, episodes and step limit
+    test = OmegaConf.merge(
+        cfg.eval,
+        {"splits": list(s.quality_splits), "max_episodes": s.quality_episodes, "max_steps": max_steps},
+    )
     head = module.head
     solvers = s.quality_solvers if hasattr(head, "solver") else (None,)
     steps_list = s.quality_steps if hasattr(head, "solver") else (None,)
@@ -111,28 +114,24 @@ def run(s: BenchSettings) -> list[Row]:
                 ).seconds
             details = {"ADE_m": ade, "batch1_latency_ms": latency * 1e3, "origin": origin}
             note = f"batch-1 {latency * 1e3:.2f} ms"
-            if splits:
+            if world is not None:
                 torch.manual_seed(0)
-                logs = {
-                    split: world.rollout(
-                        module_policy(module, steps),
-                        episodes,
-                        max_steps=max_steps,
-                        execute=int(cfg.eval.execute),
-                        stop_distance=float(cfg.eval.stop_distance),
-                        batch_size=int(cfg.eval.batch_size),
-                        history=int(datamodule.history),
-                        horizon=int(cfg.horizon),
-                        split=split,
-                        progress=False,
-                    )
-                    for split, episodes in splits.items()
-                }
+                logs = fly_splits(
+                    world,
+                    source,
+                    module_policy(module, steps),
+                    test,
+                    int(cfg.horizon),
+                    int(datamodule.history),
+                    progress=False,
+                )
                 nav = {
                     split: navigation_values(
-                        split_logs, float(cfg.eval.ndtw_eta), float(cfg.eval.success_radius)
+                        [log for log in logs if log.split == split],
+                        float(test.ndtw_eta),
+                        float(test.success_radius),
                     )
-                    for split, split_logs in logs.items()
+                    for split in dict.fromkeys(log.split for log in logs)
                 }
                 every = {k: np.concatenate([v[k] for v in nav.values()]) for k in ("SR", "OSR", "NE")}
                 episodes = int(every["SR"].size)
