@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any
 
 
@@ -17,16 +17,18 @@ def wide_console(console: Any = None) -> Any:
     return console if console.is_terminal else Console(width=220)
 
 
-def print_within_width(console: Any, wide: Any, narrow: Callable[[], Any], note: str) -> None:
-    """Print the rich table ``wide`` where its columns fit ``console``'s width unwrapped; else ``narrow()`` (the same
-    rows, fewer columns), captioned with ``note`` (where the other columns are), so that no cell is folded."""
+def print_within_width(console: Any, table_of: Callable[[Sequence[str] | None], Any], rest_in: str) -> None:
+    """Print the rich table ``table_of(None)`` (every difficulty's columns) where its columns fit ``console``'s
+    width unwrapped; else ``table_of(("full",))``, the same rows with the Full columns alone, captioned with where
+    Easy and Hard are (``rest_in``, e.g. a file; "" for no place), so that no cell is folded."""
     from rich.measure import Measurement
 
+    wide = table_of(None)
     # measured against any width: at the console's own, rich clamps the maximum to it
     unbounded = console.options.update_width(1 << 20)
     if Measurement.get(console, unbounded, wide).maximum <= console.width:
         console.print(wide)
         return
-    table = narrow()
-    table.caption = note
+    table = table_of(("full",))
+    table.caption = "Full only; Easy / Hard" + (f" in {rest_in}" if rest_in else "")
     console.print(table)

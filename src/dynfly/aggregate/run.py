@@ -121,13 +121,8 @@ def print_aggregate(result: Aggregate, console: Any = None) -> None:
     """The tables, then the sweep's completeness: missing and failed jobs by overrides, and the rerun command."""
     console = wide_console(console)
     for table in result.tables:
-        where = f" in {result.written[0].parent / f'{table.key}.md'}" if result.written else ""
-        print_within_width(
-            console,
-            to_rich(table),
-            lambda table=table: to_rich(table, difficulties=("full",)),
-            f"Full only; Easy / Hard{where}",
-        )
+        markdown = str(result.written[0].parent / f"{table.key}.md") if result.written else ""
+        print_within_width(console, lambda levels, table=table: to_rich(table, levels), markdown)
     status = result.status
     expected = "?" if status.expected is None else str(len(status.expected))
     console.print(f"[bold]{len(status.done)}[/bold] of {expected} jobs finished in {result.sweep_dir}")

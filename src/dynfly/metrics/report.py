@@ -101,11 +101,10 @@ def print_report(report: Report, console: Any = None, where: str = "metrics.json
     for title, metrics, digits in groups:
         print_within_width(
             console,
-            _report_table(report, title, metrics, digits, DIFFICULTIES),
-            lambda title=title, metrics=metrics, digits=digits: _report_table(
-                report, title, metrics, digits, ("full",)
+            lambda levels, title=title, metrics=metrics, digits=digits: _report_table(
+                report, title, metrics, digits, levels or DIFFICULTIES
             ),
-            f"Full only; Easy / Hard in {where}",
+            where,
         )
 
 
