@@ -8,7 +8,7 @@ steps; the tiny ``debug=fast`` sizes under ``--smoke``) on every batch, as a rea
 expert's waypoints nudged by 1% of its output, so every episode lasts as long as a competent policy's whatever the
 (untrained) weights. A second row flies the expert policy alone, which measures the loop itself (rendering,
 observation assembly, flight, bookkeeping) without the model; where the CPU multiplies bf16 natively, a third
-flies the model with bf16 inference weights (``head.inference_dtype=bfloat16``; informative, no target). Rates
+flies the model with bf16 inference weights (``inference.dtype=bfloat16``; informative, no target). Rates
 are medians over repeated rollouts after a warm-up one (the loop alone :data:`LOOP_REPEATS_FACTOR` times as
 many), the two sides' rollouts interleaved. Target: lockstep >= 20x per episode-step. Beside each model row, the
 model's policy call alone at the lockstep batch against one episode's (observations recorded from the same world,
@@ -40,7 +40,7 @@ class NudgedExpertPolicy:
         from dynfly.bench.config import compose_train
         from dynfly.build import build_module
 
-        overrides = ["+experiment=base_dyn", f"head.inference_dtype={inference_dtype}"]
+        overrides = ["+experiment=base_dyn", f"inference.dtype={inference_dtype}"]
         self.module = build_module(compose_train(overrides + (["debug=fast"] if smoke else []))).eval()
         self.calls = 0
 
