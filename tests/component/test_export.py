@@ -34,6 +34,24 @@ def _inputs(batch: int, seed: int = 3):
     )
 
 
+def _outputs_without_dynfly(loader: str, batches: dict[int, tuple[torch.Tensor, ...]], tmp_path) -> dict:
+    """Run an exported file in a fresh interpreter where ``import dynfly`` fails: ``loader`` is the expression that
+    loads the program (``torch`` imported); its waypoints for each batch's (context, target, noise), by batch."""
+    for batch, tensors in batches.items():
+        for name, value in zip(("ctx", "tgt", "noise"), tensors):
+            np.save(tmp_path / f"{name}{batch}.npy", value.numpy())
+    code = (
+        "import sys; sys.modules['dynfly'] = None\n"
+        "import numpy as np, torch\n"
+        f"program = {loader}\n"
+        f"for b in {tuple(batches)}:\n"
+        f"    a = [torch.from_numpy(np.load({str(tmp_path)!r} + f'/{{n}}{{b}}.npy')) for n in ('ctx', 'tgt', 'noise')]\n"
+        f"    np.save({str(tmp_path)!r} + f'/out{{b}}.npy', program(*a).numpy())\n"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True, timeout=300)
+    return {batch: np.load(tmp_path / f"out{batch}.npy") for batch in batches}
+
+
 def test_torchscript_matches_eager_without_dynfly(dit_ckpt, tmp_path):
     out = export_mod.main(
         [f"ckpt_path={dit_ckpt}", "format=torchscript", f"out={tmp_path / 'm.pt'}", "steps=6"]
@@ -46,19 +64,8 @@ def test_torchscript_matches_eager_without_dynfly(dit_ckpt, tmp_path):
     torch.testing.assert_close(program(context, target, noise), expected, atol=1e-5, rtol=1e-4)
     meta = json.loads(extra["dynfly.json"])
     assert meta["steps"] == 6 and meta["inputs"]["noise"] == ["B", 8, 3] and meta["horizon"] == 7
-    # a fresh interpreter where `import dynfly` fails still runs the file
-    np.save(tmp_path / "ctx.npy", context.numpy())
-    np.save(tmp_path / "tgt.npy", target.numpy())
-    np.save(tmp_path / "noise.npy", noise.numpy())
-    code = (
-        "import sys; sys.modules['dynfly'] = None\n"
-        "import numpy as np, torch\n"
-        f"p = torch.jit.load({str(out)!r})\n"
-        f"a = [torch.from_numpy(np.load({str(tmp_path)!r} + f'/{{n}}.npy')) for n in ('ctx', 'tgt', 'noise')]\n"
-        f"np.save({str(tmp_path / 'ts_out.npy')!r}, p(*a).numpy())\n"
-    )
-    subprocess.run([sys.executable, "-c", code], check=True, timeout=120)
-    np.testing.assert_allclose(np.load(tmp_path / "ts_out.npy"), expected.numpy(), atol=1e-5, rtol=1e-4)
+    got = _outputs_without_dynfly(f"torch.jit.load({str(out)!r})", {5: (context, target, noise)}, tmp_path)
+    np.testing.assert_allclose(got[5], expected.numpy(), atol=1e-5, rtol=1e-4)
 
 
 def test_pt2_matches_eager_at_any_batch_size_without_dynfly(dit_ckpt, tmp_path):
@@ -71,28 +78,14 @@ def test_pt2_matches_eager_at_any_batch_size_without_dynfly(dit_ckpt, tmp_path):
         out = export_mod.export(layer, tmp_path / "m.pt2", steps=3)
     assert [str(w.message)[:80] for w in caught if w.category is not DeprecationWarning] == []
     layer.head.inference_dtype = "float32"
-    code = (
-        "import sys; sys.modules['dynfly'] = None\n"
-        "import json, numpy as np, torch\n"
-        "extra = {'dynfly.json': ''}\n"
-        f"program = torch.export.load({str(out)!r}, extra_files=extra).module()\n"
-        f"np.save({str(tmp_path / 'meta.npy')!r}, np.array(extra['dynfly.json']))\n"
-        "for b in (1, 5):\n"
-        f"    a = [torch.from_numpy(np.load({str(tmp_path)!r} + f'/{{n}}{{b}}.npy')) for n in ('ctx', 'tgt', 'noise')]\n"
-        f"    np.save({str(tmp_path)!r} + f'/out{{b}}.npy', program(*a).numpy())\n"
-    )
-    expected = {}
-    for batch in (1, 5):
-        context, target, noise = _inputs(batch)
-        expected[batch] = layer.generate(context, target, steps=3, noise=noise).numpy()
-        for name, value in (("ctx", context), ("tgt", target), ("noise", noise)):
-            np.save(tmp_path / f"{name}{batch}.npy", value.numpy())
-    subprocess.run([sys.executable, "-c", code], check=True, timeout=300)
-    for batch in (1, 5):
-        np.testing.assert_allclose(
-            np.load(tmp_path / f"out{batch}.npy"), expected[batch], atol=1e-5, rtol=1e-4
-        )
-    meta = json.loads(str(np.load(tmp_path / "meta.npy")))
+    batches = {batch: _inputs(batch) for batch in (1, 5)}
+    got = _outputs_without_dynfly(f"torch.export.load({str(out)!r}).module()", batches, tmp_path)
+    for batch, (context, target, noise) in batches.items():
+        expected = layer.generate(context, target, steps=3, noise=noise).numpy()
+        np.testing.assert_allclose(got[batch], expected, atol=1e-5, rtol=1e-4)
+    extra = {"dynfly.json": ""}
+    torch.export.load(out, extra_files=extra)
+    meta = json.loads(extra["dynfly.json"])
     assert meta["steps"] == 3 and meta["dtype"] == "float32" and meta["inputs"]["context"] == ["B", 16]
 
 
