@@ -108,9 +108,8 @@ def test_cli_runs_and_reports_the_table(tmp_path) -> None:
     assert result.returncode == 0, result.stderr[-3000:]
     assert json.loads((tmp_path / "metrics.json").read_text())["options"]["head"] == "mlp"
     checkpoint = torch.load(next((tmp_path / "checkpoints").glob("*.ckpt")), weights_only=False)
-    assert (
-        checkpoint["dynfly_config"]["options"]["head"] == "mlp"
-    )  # the run's choices travel with its weights
+    # the run's choices travel with its weights
+    assert checkpoint["dynfly_config"]["options"]["head"] == "mlp"
     output = result.stdout + result.stderr
     assert "SR" in output
     # Lightning's messages once each, in Hydra's format, without its adverts
