@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 
 from dynfly.sim.raycast import GROUND, MISS, segment_collisions
 from dynfly.sim.uav import fly
@@ -44,7 +45,9 @@ def test_uav_stops_at_the_wall_and_logs_every_metre():
     assert flight.collided.tolist() == [True] and flight.hit.tolist() == [0]
     np.testing.assert_allclose(flight.positions[0], [19.5, 0.0, -5.0], atol=1e-4)
     steps = np.linalg.norm(np.diff(np.concatenate([[[0.0, 0.0, -5.0]], flight.logged[0]]), axis=0), axis=1)
-    assert steps.max() <= 1.0 + 1e-9 and len(flight.logged[0]) == 20
+    np.testing.assert_allclose(steps, 1.0, atol=1e-12)  # a point every metre, 1 to 19 m north
+    assert len(flight.logged[0]) == 19
+    np.testing.assert_allclose(flight.carry, [0.5], atol=1e-4)  # half a metre flown since the last point
     assert flight.yaw[0] == 0.0  # heading turned to the motion (north)
 
 
@@ -57,11 +60,11 @@ def test_uav_free_flight_yaw_and_hover():
     assert len(flight.logged[0]) == 3 + 2  # 3 m east in 1 m pieces, no duplicate for the hover, 2 m up
 
 
-def _fly_alone(position, yaw, waypoints, boxes, radius, spacing):
+def _fly_alone(position, yaw, waypoints, boxes, radius, spacing, carry=0.0):
     """One drone by brute force: segment by segment (each tested alone), stop at the first contact, heading
-    from the last flown segment with more than a millimetre of horizontal motion (math.atan2), a point at
-    most ``spacing`` apart along each flown segment (none for a hover). Returns ``(position, heading,
-    collided, hit, logged [m, 3])``."""
+    from the last flown segment with more than a millimetre of horizontal motion (math.atan2), and a logged
+    point wherever the metres flown since the last one (``carry`` at the start) reach ``spacing``, walked along
+    each flown segment. Returns ``(position, heading, collided, hit, logged [m, 3], carry)``."""
     pos, heading, hit, logged = np.asarray(position, np.float64), float(yaw), MISS, []
     for end in waypoints:
         start = pos
@@ -73,12 +76,15 @@ def _fly_alone(position, yaw, waypoints, boxes, radius, spacing):
             heading = math.atan2(d[1], d[0])
         length = math.sqrt(d[0] ** 2 + d[1] ** 2 + d[2] ** 2)
         if length >= 1e-9:
-            n = max(1, math.ceil(length / spacing - 1e-9))
-            logged += [start + (i / n) * d for i in range(1, n + 1)]
+            walked = spacing - carry  # metres into this segment of the next logged point
+            while walked <= length + 1e-6:
+                logged.append(start + min(1.0, walked / length) * d)
+                walked += spacing
+            carry = max(0.0, length - (walked - spacing))
         pos = end
         if hit != MISS:
             break
-    return pos, heading, hit != MISS, hit, np.array(logged).reshape(-1, 3)
+    return pos, heading, hit != MISS, hit, np.array(logged).reshape(-1, 3), carry
 
 
 def test_uav_flies_all_drones_as_one_by_one():
@@ -95,15 +101,17 @@ def test_uav_flies_all_drones_as_one_by_one():
         moves[rng.random((b, k)) < 0.15, :2] = 0.0  # straight up or down
         waypoints = start[:, None] + np.cumsum(moves, axis=1)
         yaw = rng.uniform(-np.pi, np.pi, b)
-        flight = fly(start, yaw, waypoints, boxes, radius=0.5, spacing=spacing)
+        carries = rng.uniform(0.0, spacing, b) * (rng.random(b) < 0.5)  # half the drones start mid-metre
+        flight = fly(start, yaw, waypoints, boxes, radius=0.5, spacing=spacing, carry=carries)
         for i in range(b):
-            pos, heading, collided, hit, logged = _fly_alone(
-                start[i], yaw[i], waypoints[i], boxes, 0.5, spacing
+            pos, heading, collided, hit, logged, carry = _fly_alone(
+                start[i], yaw[i], waypoints[i], boxes, 0.5, spacing, carries[i]
             )
             np.testing.assert_array_equal(flight.positions[i], pos)
             assert flight.yaw[i] == heading
             assert flight.collided[i] == collided and flight.hit[i] == hit
             np.testing.assert_allclose(flight.logged[i], logged, rtol=0, atol=1e-12)
+            np.testing.assert_allclose(flight.carry[i], carry, rtol=0, atol=1e-12)
             kinds["collided"] += collided
             kinds["ground"] += hit == GROUND
         kinds["hover"] += int((moves == 0).all(-1).sum())
@@ -126,8 +134,29 @@ def test_uav_fleet_flies_each_drone_as_alone():
     logged = flight.logged
     assert 10 < flight.collided.sum() < n and (flight.hit[~flight.collided] == MISS).all()
     for b in range(n):
-        end, heading, _, hit, points = _fly_alone(positions[b], yaw[b], waypoints[b], boxes, 0.5, 0.7)
+        end, heading, _, hit, points, _ = _fly_alone(positions[b], yaw[b], waypoints[b], boxes, 0.5, 0.7)
         np.testing.assert_array_equal(flight.positions[b], end, err_msg=f"drone {b}")
         assert flight.yaw[b] == heading and flight.hit[b] == hit and flight.collided[b] == (hit != MISS), b
-        np.testing.assert_array_equal(logged[b], points, err_msg=f"drone {b}")
+        np.testing.assert_allclose(logged[b], points, rtol=0, atol=1e-12, err_msg=f"drone {b}")
     assert (flight.yaw[5:10] == yaw[5:10]).all()  # vertical motion keeps the heading
+
+
+def test_the_log_keeps_a_metre_whatever_the_waypoints_spacing():
+    # 1.01 m and float32-rounded 1 m waypoints along a straight line, flown in three steps of 5: a point at every
+    # whole metre of the path, never a half-metre piece of a segment a hair over 1 m
+    for gap in (1.01, float(np.float32(1.0 + 3e-7)), 0.7):
+        line = gap * np.arange(1, 16)[:, None] * np.array([[0.6, 0.8, 0.0]]) + [0.0, 0.0, -5.0]
+        pos, carry, logged = np.array([[0.0, 0.0, -5.0]]), None, []
+        for step in range(3):
+            flight = fly(pos, np.zeros(1), line[None, 5 * step : 5 * step + 5], np.zeros((0, 6)), carry=carry)
+            pos, carry = flight.positions, flight.carry
+            logged.append(flight.logged[0])
+        along = np.concatenate(logged) @ np.array([0.6, 0.8, 0.0])
+        np.testing.assert_allclose(along, np.arange(1, len(along) + 1), atol=1e-9)
+        assert len(along) == int(15 * gap + 1e-6)
+        np.testing.assert_allclose(carry, [15 * gap - len(along)], atol=1e-9)
+
+
+def test_fly_rejects_a_carry_outside_the_spacing():
+    with pytest.raises(ValueError, match=r"carry must be \[1\] metres in \[0, spacing=1.0\)"):
+        fly(np.zeros((1, 3)), np.zeros(1), np.ones((1, 2, 3)), np.zeros((0, 6)), carry=np.array([1.0]))

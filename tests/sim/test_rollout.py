@@ -11,6 +11,7 @@ from dynfly.data import schema
 from dynfly.data.episode import Episode, instruction_features, make_observation
 from dynfly.front_ends.encoders import depth_code_metres
 from dynfly.geometry import body_to_world, yaw_to_quat
+from dynfly.metrics.navigation import navigation_values
 from dynfly.sim.policies import ForwardPolicy
 from dynfly.sim.render import Renderer, depth_to_uint8
 from dynfly.sim.rollout import ClosedLoopWorld
@@ -29,8 +30,11 @@ def test_expert_succeeds_and_forward_policy_fails(tiny_source):
         for log, e in zip(expert, episodes):
             assert log.split == split and log.episode_id == e.episode_id and log.difficulty == e.difficulty
             steps = np.linalg.norm(np.diff(log.flown, axis=0), axis=1)
-            assert steps.max() <= 1.0 + 1e-6  # a state about every metre
+            assert steps.max() <= 1.0 + 1e-6  # a state every metre of path, the last step shorter
+            assert np.median(steps) > 1.0 - 1e-3  # never a segment split in pieces
             assert len(log.commanded) == 7 * log.steps
+        # the expert flies its reference, logged as the reference is (a point every metre): NDTW ~ 100
+        assert navigation_values(expert)["NDTW"].min() > 99.0
         forward = world.rollout(ForwardPolicy(), episodes, split=split, progress=False)
         assert np.mean([success(log) for log in forward]) <= 0.2
         for log in forward:

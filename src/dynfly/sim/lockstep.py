@@ -27,7 +27,8 @@ class ChunkState:
     coordinate rows, padded with their last point (true lengths ``reference_len``); progress ``[n]``: the
     reference index reached; past_pos ``[n, history, 3]`` / past_depth ``[n, history, V, R, R]`` uint8: ring
     buffers of the observed positions and depth views, the k-th pushed one (k = 0, 1, ...) in entry ``k %
-    history`` (read in order by :meth:`history`), ``pushes [n]`` of them so far; reason ``[n]``:
+    history`` (read in order by :meth:`history`), ``pushes [n]`` of them so far; log_carry ``[n]``: metres flown
+    since the last logged point of the flown path (:func:`~dynfly.sim.uav.fly`); reason ``[n]``:
     :data:`RUNNING` or an index into :data:`END_REASONS`."""
 
     def __init__(
@@ -53,6 +54,7 @@ class ChunkState:
         self.past_pos = np.zeros((n, history, 3))
         self.past_depth = np.zeros((n, history, len(schema.VIEWS), resolution, resolution), np.uint8)
         self.pushes = np.zeros(n, np.int64)
+        self.log_carry = np.zeros(n)
         self.reason = np.full(n, RUNNING, np.int64)
         self.steps = np.zeros(n, np.int64)
         self.growing = np.zeros(n, np.int64)

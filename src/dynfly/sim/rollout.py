@@ -148,6 +148,8 @@ class ClosedLoopWorld:
             seen = self._seen(state, rows, groups, stop_distance)
             state.end_step(rows, pos, hit_now, seen)
             tick()
+        moved = np.flatnonzero(state.log_carry > 0)  # flown on since the last logged point
+        flown.add(moved, state.pos[moved].copy())  # the log ends where the drone is
         return self._logs(episodes, state, flown, commanded, split, offset)
 
     def _observe(
@@ -228,7 +230,7 @@ class ClosedLoopWorld:
         flown: PerEpisode,
     ) -> np.ndarray:
         """Flies the episodes ``rows`` through world ``waypoints [b, k, 3]``, updating their poses and logging
-        the flown points; returns ``collided [b]``."""
+        a flown point every metre of path; returns ``collided [b]``."""
         hit_now = np.zeros(len(rows), bool)
         for name, local in groups:
             members = rows[local]
@@ -238,8 +240,10 @@ class ClosedLoopWorld:
                 waypoints[local],
                 self.cities[name].boxes,
                 self.drone_radius,
+                carry=state.log_carry[members],
             )
             state.pos[members], state.yaw[members] = flight.positions, flight.yaw
+            state.log_carry[members] = flight.carry
             hit_now[local], state.collided_with[members] = flight.collided, flight.hit
             flown.add(np.repeat(members, flight.logged_counts), flight.logged_points)
         return hit_now
