@@ -5,9 +5,10 @@ source:
   root: ???                       # the folder holding <Map>/<uuid>/ and the split files
   split_files:
     train: trainset.json
-    val: seen_valset.json
+    val: null                     # null: val_holdout of the training episodes (never a test split)
     test_seen: seen_valset.json
     unseen: unseen_valset.json    # split into unseen_map (unseen_maps) and unseen_object (the rest)
+  val_holdout: 0.05               # with val null: this fraction of trainset's episodes is val, not trained on
   strict: false                   # true: any unreadable record is an error (file, field, value)
   load_depth: true
   load_rgb: false

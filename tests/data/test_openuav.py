@@ -97,6 +97,9 @@ def test_episode_fields_and_splits(tree):
     assert src.episodes("unseen_map")[0].difficulty == "hard"  # 300 m > 250 m
     assert len(src.dataset("unseen_map", 7, 4)) == 2 and len(src.dataset("test_seen", 7, 4)) == 1
     assert src.world() is None
+    with pytest.raises(ValueError, match=r"val_holdout=0.05 holds out none of the 1 training episodes"):
+        src.episodes("val")
+    src = OpenUAVSource(tree, split_files={"val": "seen_valset.json"})
     dm = DynflyDataModule(src, horizon=7, history=4, batch_size=4)
     dm.setup("fit")
     batch = next(iter(dm.train_dataloader()))
@@ -134,7 +137,19 @@ def test_malformed_records_are_skipped_and_reported(tree, caplog):
         "skipped_entries": 6,
         "skipped_episodes": 1,
     }
-    assert src.summary()["unseen_map"]["skipped_entries"] == 3  # both unseen episodes are unreadable
+    # each unreadable unseen episode counts in the split its map folder puts it in, and only there
+    assert src.summary()["unseen_map"] == {
+        "episodes": 0,
+        "samples": 0,
+        "skipped_entries": 2,
+        "skipped_episodes": 1,
+    }
+    assert src.summary()["unseen_object"] == {
+        "episodes": 0,
+        "samples": 0,
+        "skipped_entries": 1,
+        "skipped_episodes": 1,
+    }
     assert any("mark.json" in r.message and "bad json" in r.message for r in caplog.records)
 
 
@@ -194,3 +209,32 @@ def test_bad_settings(tree):
         OpenUAVSource(tree, split_files={"tests": "x.json"})
     with pytest.raises(OpenUAVFormatError, match=r"split_files\.val.*file not found"):
         OpenUAVSource(tree, split_files={"val": "nothing.json"}).dataset("val", 7, 4)
+
+
+def test_validation_is_held_out_of_the_training_episodes(tmp_path):
+    rels = [
+        write_episode(
+            tmp_path,
+            "NewYorkCity",
+            f"e{i}",
+            *straight(31, np.array([0, 0, -10.0]), np.array([1.0, 0, 0]), YAW90),
+            [30, 0, -10],
+        )
+        for i in range(4)
+    ]
+    (tmp_path / "trainset.json").write_text(
+        json.dumps([{"json": str(r), "frame": f} for r in rels for f in (0, 1)])
+    )
+    (tmp_path / "seen_valset.json").write_text(json.dumps([{"json": str(rels[0]), "frame": 0}]))
+    src = OpenUAVSource(tmp_path, val_holdout=0.25)
+    train, val = ({e.episode_id for e in src.episodes(s)} for s in ("train", "val"))
+    assert len(val) == 1 and len(train) == 3 and not train & val  # never trained on
+    assert train | val == {f"NewYorkCity/e{i}" for i in range(4)}
+    assert len(src.dataset("val", 7, 4)) == 2  # both of the held-out episode's entries
+    assert {e.episode_id for e in OpenUAVSource(tmp_path, val_holdout=0.25).episodes("val")} == val  # stable
+    named = OpenUAVSource(tmp_path, split_files={"val": "seen_valset.json"}, val_holdout=0.25)
+    assert len(named.episodes("train")) == 4 and [e.episode_id for e in named.episodes("val")] == [
+        "NewYorkCity/e0"
+    ]
+    with pytest.raises(ValueError, match=r"val_holdout must be in \[0, 1\), got 1.0"):
+        OpenUAVSource(tmp_path, val_holdout=1.0)

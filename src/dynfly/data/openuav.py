@@ -19,6 +19,8 @@ Layout read (one folder per episode, ``<root>/<Map>/<uuid>/``):
 Split files (paths relative to ``root``) are lists of ``{"json": "<Map>/<uuid>/merged_data.json", "frame": N}`` with
 ``N`` the image-frame number; each entry is one sample. ``unseen_valset.json`` is split into ``unseen_map`` (episodes
 of the maps in ``unseen_maps``) and ``unseen_object`` (the rest). Easy / hard follow ``Episode.difficulty``.
+Validation (checkpoint selection) never reads a test split: with no ``val`` file, ``val_holdout`` of the training
+file's episodes (by a stable hash of their paths) are the ``val`` split and are left out of ``train``.
 
 Every record that cannot be read is reported (logged warning naming the file, the field and the reason) and kept in
 :attr:`OpenUAVSource.skipped`; :meth:`OpenUAVSource.summary` counts what was read and skipped per split.
@@ -40,14 +42,14 @@ import torch.nn.functional as F
 
 from dynfly.data import schema
 from dynfly.data.episode import Episode, EpisodeDataset
-from dynfly.data.source import check_split, keep_fraction
+from dynfly.data.source import check_split, held_out, keep_fraction
 
 log = logging.getLogger(__name__)
 
-#: split-file keys: ``unseen`` feeds both ``unseen_map`` and ``unseen_object``.
+#: split-file keys: ``unseen`` feeds both ``unseen_map`` and ``unseen_object``; ``val`` None: held out of ``train``.
 DEFAULT_SPLIT_FILES: dict[str, str | None] = {
     "train": "trainset.json",
-    "val": "seen_valset.json",
+    "val": None,
     "test_seen": "seen_valset.json",
     "unseen": "unseen_valset.json",
 }
@@ -126,8 +128,9 @@ class OpenUAVSource:
     """The OpenUAV / TravelUAV dataset as a :class:`~dynfly.data.source.DataSource`.
 
     root: the dataset folder holding ``<Map>/<uuid>/`` and the split files. split_files: split key -> file
-    (``train``, ``val``, ``test_seen``, ``unseen``; ``null`` leaves a split empty). view_size: ``(h, w)`` (or an
-    int) the depth views are resized to. Episodes are read lazily, once, when a split first needs them.
+    (``train``, ``val``, ``test_seen``, ``unseen``; ``null`` leaves a split empty, but for ``val``). val_holdout: with
+    ``split_files.val`` null, the fraction of the training file's episodes held out as ``val``. view_size:
+    ``(h, w)`` (or an int) the depth views are resized to. Episodes are read lazily, once, when a split first needs them.
     ``world()`` is None: closed-loop evaluation needs the AirSim simulator.
     """
 
@@ -142,6 +145,7 @@ class OpenUAVSource:
         load_rgb: bool = False,
         unseen_maps: list[str] | tuple[str, ...] = DEFAULT_UNSEEN_MAPS,
         view_size: int | list[int] | tuple[int, int] = 16,
+        val_holdout: float = 0.05,
     ) -> None:
         self.root = Path(root)
         if not self.root.is_dir():
@@ -154,6 +158,8 @@ class OpenUAVSource:
                 )
             files[key] = value
         self.split_files = files
+        held_out([], val_holdout)  # validates it early
+        self.val_holdout = float(val_holdout)
         self.strict, self.load_depth, self.load_rgb = bool(strict), bool(load_depth), bool(load_rgb)
         self.unseen_maps = tuple(unseen_maps)
         size = (view_size, view_size) if isinstance(view_size, int) else tuple(int(s) for s in view_size)
@@ -179,7 +185,22 @@ class OpenUAVSource:
         return {k: dict(v) for k, v in self._counts.items()}
 
     # ------------------------------------------------------------------------------------------ split files
+    def _split_file(self, key: str) -> str | None:
+        """The file the split key's entries come from (the training file for a held-out ``val``)."""
+        return self.split_files["train"] if self._holding_out() and key == "val" else self.split_files[key]
+
+    def _holding_out(self) -> bool:
+        return self.split_files["val"] is None and self.val_holdout > 0
+
     def _split_entries(self, key: str) -> list[tuple[str, int]]:
+        """``(episode path, image frame)`` entries of a split key, the held-out ``val`` taken from ``train``."""
+        if key not in ("train", "val") or not self._holding_out():
+            return self._file_entries(key)
+        entries = self._file_entries("train")
+        held = held_out(list(dict.fromkeys(rel for rel, _ in entries)), self.val_holdout)
+        return [(rel, frame) for rel, frame in entries if (rel in held) == (key == "val")]
+
+    def _file_entries(self, key: str) -> list[tuple[str, int]]:
         if key in self._entries:
             return self._entries[key]
         name = self.split_files.get(key)
@@ -348,17 +369,27 @@ class OpenUAVSource:
         position: dict[str, int] = {}
         frames: list[tuple[int, int]] = []
         skipped_entries = 0
-        for rel, frame in self._split_entries(key):
+        entries = self._split_entries(key)
+        if key == "val" and self._holding_out() and not entries:
+            n = len({rel for rel, _ in self._file_entries("train")})
+            raise ValueError(
+                f"data.source.val_holdout={self.val_holdout} holds out none of the {n} training episodes "
+                f"(round({self.val_holdout} x {n}) = 0, and one is always kept for training): raise it, or name "
+                "a validation file in data.source.split_files.val"
+            )
+        if key == "unseen":  # by the map folder the entry names, so an unreadable episode counts in its split
+            entries = [
+                (r, f) for r, f in entries if (_map_of(r) in self.unseen_maps) == (split == "unseen_map")
+            ]
+        for rel, frame in entries:
             ep = self._episode(rel)
             if ep is None:
                 skipped_entries += 1
                 continue
-            if key == "unseen" and (ep.map_name in self.unseen_maps) != (split == "unseen_map"):
-                continue
             if frame >= ep.n_frames:
                 self._skip(
                     OpenUAVFormatError(
-                        self.root / str(self.split_files[key]),
+                        self.root / str(self._split_file(key)),
                         f"frame of {rel}",
                         f"frame {frame} out of range: the episode has {ep.n_frames} image frames",
                     )
@@ -369,7 +400,7 @@ class OpenUAVSource:
                 position[rel] = len(episodes)
                 episodes.append(ep)
             frames.append((position[rel], frame))
-        skipped_eps = len({rel for rel, _ in self._split_entries(key) if self._episodes.get(rel, 0) is None})
+        skipped_eps = len({rel for rel, _ in entries if self._episodes.get(rel, 0) is None})
         self._counts[split] = {
             "episodes": len(episodes),
             "samples": len(frames),
@@ -402,6 +433,11 @@ class OpenUAVSource:
 
     def world(self) -> None:
         return None
+
+
+def _map_of(rel: str) -> str:
+    """``"<Map>/<uuid>/merged_data.json"`` -> ``"<Map>"`` (the episode's ``map_name``)."""
+    return Path(rel).parent.parent.name
 
 
 def _category(object_name: str) -> str:

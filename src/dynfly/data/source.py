@@ -41,12 +41,27 @@ def check_split(split: str) -> str:
     return split
 
 
-def keep_fraction(episode_ids: list[str], fraction: float) -> set[str]:
-    """The ids kept at ``fraction`` of the episodes: the lowest stable hashes, so 25% is a subset of 50%."""
+def _ranked(episode_ids: list[str]) -> list[str]:
+    """The ids in the order of a hash that is stable across runs and machines."""
     import zlib
 
+    return sorted(episode_ids, key=lambda e: (zlib.crc32(e.encode()), e))
+
+
+def keep_fraction(episode_ids: list[str], fraction: float) -> set[str]:
+    """The ids kept at ``fraction`` of the episodes: the lowest stable hashes, so 25% is a subset of 50%."""
     if not 0.0 < fraction <= 1.0:
         raise ValueError(f"data.fraction must be in (0, 1], got {fraction}")
-    ranked = sorted(episode_ids, key=lambda e: (zlib.crc32(e.encode()), e))
+    ranked = _ranked(episode_ids)
     n = max(1, round(fraction * len(ranked))) if ranked else 0
     return set(ranked[:n])
+
+
+def held_out(episode_ids: list[str], fraction: float) -> set[str]:
+    """The ids held out of training at ``fraction``: ``round(fraction * n)`` of them, never all, taken from the
+    highest stable hashes (the end of the ranking whose start :func:`keep_fraction` takes)."""
+    if not 0.0 <= fraction < 1.0:
+        raise ValueError(f"data.source.val_holdout must be in [0, 1), got {fraction}")
+    ranked = _ranked(episode_ids)
+    n = min(round(fraction * len(ranked)), max(len(ranked) - 1, 0))
+    return set(ranked[len(ranked) - n :]) if n else set()
