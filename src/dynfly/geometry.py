@@ -86,5 +86,5 @@ def body_to_world(points: Array, position: Array, quat: Array) -> Array:
 
 
 def wrap_angle(angle: Array) -> Array:
-    """Angle(s) wrapped to ``(-pi, pi]``."""
+    """Angle(s) wrapped to ``[-pi, pi)``."""
     return (angle + math.pi) % (2 * math.pi) - math.pi

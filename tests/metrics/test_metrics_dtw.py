@@ -107,5 +107,10 @@ def test_bad_input_is_named() -> None:
 
 def test_numpy_default_backend(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setattr(dtw_module, "DEFAULT_BACKEND", "numpy")
+
+    def not_numba(*args):
+        raise AssertionError("the numba kernel ran with the numpy backend the default")
+
+    monkeypatch.setattr(dtw_module, "_dtw_pair_numba", not_numba)
     a, b = np.zeros((3, 3)), np.ones((2, 3))
     assert dtw(a, b) == pytest.approx(brute_force_dtw(a, b))

@@ -17,7 +17,7 @@ def test_straight_line_is_perfectly_smooth() -> None:
     got = path_quality(line(0, 20))
     assert got["SmoothMean"] == pytest.approx(0.0, abs=1e-12)
     assert got["SmoothVar"] == pytest.approx(0.0, abs=1e-12)
-    assert got["TurnMean"] == pytest.approx(0.0, abs=1e-4)  # eps bias sqrt(2 eps) ~ 4.5e-5 rad
+    assert got["TurnMean"] == pytest.approx(0.0, abs=1e-4)  # eps bias 2 sqrt(eps) ~ 6.3e-5 rad
     assert got["TurnVar"] == pytest.approx(0.0, abs=1e-8)
 
 

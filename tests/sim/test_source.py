@@ -44,6 +44,8 @@ def test_dataset_samples_and_fraction(tiny_source):
     assert len(half.episodes) == 3 and {e.episode_id for e in half.episodes} <= {
         e.episode_id for e in episodes
     }
+    with pytest.raises(ValueError, match=r"data.fraction must be in \(0, 1\], got 1.5"):
+        tiny_source.dataset("train", 7, 4, fraction=1.5)
 
 
 @pytest.mark.parametrize(

@@ -26,7 +26,7 @@ from dynfly.metrics.names import QUALITY_METRICS
 from dynfly.metrics.paths import as_points, dedupe_consecutive
 from dynfly.types import EpisodeLog
 
-# Guards zero-length steps; on a straight path with 1 m steps it adds sqrt(2 eps) ~ 4.5e-5 rad to each angle.
+# Guards zero-length steps; on a straight path with 1 m steps it adds 2 sqrt(eps) ~ 6.3e-5 rad to each angle.
 TURN_EPS: float = 1e-9
 
 

@@ -20,7 +20,7 @@ _SECTORS = ("front", "right front", "right", "right back", "back", "left back", 
 
 def relative_yaw_deg(start: np.ndarray, start_yaw: float, end: np.ndarray) -> float:
     """Bearing of ``end`` seen from ``start`` (world ``[3]``) relative to the heading ``start_yaw`` (radians),
-    degrees in ``(-180, 180]``, positive to the right."""
+    degrees in ``[-180, 180)``, positive to the right."""
     bearing = math.atan2(float(end[1] - start[1]), float(end[0] - start[0]))
     return math.degrees(float(wrap_angle(bearing - start_yaw)))
 

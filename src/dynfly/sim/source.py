@@ -179,8 +179,8 @@ class EmbeddedSource:
     def dataset(self, split: str, horizon: int, history: int, fraction: float = 1.0) -> EpisodeDataset:
         """One sample per (episode, image frame but the last) of the split's kept episodes."""
         episodes = self.episodes(split)
-        if fraction < 1.0:
-            kept = keep_fraction([e.episode_id for e in episodes], fraction)
+        kept = keep_fraction([e.episode_id for e in episodes], fraction)  # also checks 0 < fraction <= 1
+        if len(kept) < len(episodes):
             episodes = [e for e in episodes if e.episode_id in kept]
         return EpisodeDataset(episodes, horizon, history, self.instruction_length, self.vocab)
 
