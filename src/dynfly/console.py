@@ -1,4 +1,4 @@
-"""The rich console every dynfly table prints to, and the rule for tables wider than it."""
+"""The rich console every dynfly table prints to, the rule for tables wider than it, and the progress bars."""
 
 from __future__ import annotations
 
@@ -32,3 +32,19 @@ def print_within_width(console: Any, table_of: Callable[[Sequence[str] | None], 
     table = table_of(("full",))
     table.caption = "Full only; Easy / Hard" + (f" in {rest_in}" if rest_in else "")
     console.print(table)
+
+
+def progress_bar(label: str, enabled: bool = True) -> Any:
+    """A transient rich progress bar (``label`` before each task's description, then the bar, done / total and
+    the time taken), shown only on a terminal: redirected to a file it would leave blank lines behind."""
+    from rich.console import Console
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+    return Progress(
+        TextColumn(f"[bold]{label}[/] {{task.description}}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeElapsedColumn(),
+        disable=not (enabled and Console().is_terminal),
+        transient=True,
+    )

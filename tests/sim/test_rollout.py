@@ -12,6 +12,7 @@ from dynfly.data.episode import Episode, instruction_features, make_observation
 from dynfly.front_ends.encoders import depth_code_metres
 from dynfly.geometry import body_to_world, yaw_to_quat
 from dynfly.metrics.navigation import navigation_values
+from dynfly.sim import rollout as rollout_module
 from dynfly.sim.policies import ForwardPolicy
 from dynfly.sim.render import Renderer, depth_to_uint8
 from dynfly.sim.rollout import ClosedLoopWorld
@@ -329,3 +330,31 @@ def test_malformed_policy_output_names_the_episodes(tiny_source):
         world.rollout(nan_for_episode_2_after_episode_0_ended, episodes, progress=False)
     with pytest.raises(ValueError, match=r"policy returned shape \(4, 7\), expected \[4, T, 3\]"):
         world.rollout(lambda b: b[schema.WAYPOINTS][..., 0], episodes, progress=False)
+
+
+def test_the_progress_bar_counts_the_episodes_that_end(tiny_source, monkeypatch):
+    advanced: list[int] = []
+
+    class Bar:
+        def __init__(self, label, enabled):
+            assert label == "closed loop" and enabled
+
+        def __enter__(self):
+            return self
+
+        def __exit__(self, *exc):
+            return False
+
+        def add_task(self, description, total):
+            assert description == "test_seen"
+            advanced.append(-total)
+            return 0
+
+        def advance(self, task, ended):
+            advanced.append(ended)
+
+    monkeypatch.setattr(rollout_module, "progress_bar", Bar)
+    episodes = tiny_source.episodes("test_seen")
+    # chunks of 2 and max 3 steps: some end by stopping, the rest at the step limit, all are counted once
+    tiny_source.world().rollout(ForwardPolicy(), episodes, split="test_seen", max_steps=3, batch_size=2)
+    assert advanced[0] == -len(episodes) and sum(advanced[1:]) == len(episodes)

@@ -16,6 +16,7 @@ from collections.abc import Callable, Mapping, Sequence
 import numpy as np
 import torch
 
+from dynfly.console import progress_bar
 from dynfly.data import schema
 from dynfly.data.episode import Episode, instruction_features, make_observations
 from dynfly.geometry import body_to_world, world_to_body, yaw_to_quat
@@ -88,12 +89,10 @@ class ClosedLoopWorld:
         for e in episodes:
             self._city(e)
         logs: list[EpisodeLog] = []
-        from rich.progress import Progress
-
-        with Progress(disable=not progress, transient=True) as bar:
+        with progress_bar("closed loop", progress) as bar:  # counts the episodes that have ended
+            task = bar.add_task(split, total=len(episodes))
             for s in range(0, len(episodes), batch_size):
                 chunk = list(episodes[s : s + batch_size])
-                task = bar.add_task(f"closed loop {split} {s + len(chunk)}/{len(episodes)}", total=max_steps)
                 logs.extend(
                     self._rollout_chunk(
                         policy,
@@ -106,7 +105,7 @@ class ClosedLoopWorld:
                         horizon,
                         split,
                         device,
-                        lambda: bar.advance(task),  # noqa: B023 - task is used within this iteration
+                        lambda ended: bar.advance(task, ended),
                     )
                 )
         return logs
@@ -125,6 +124,7 @@ class ClosedLoopWorld:
         device,
         tick,
     ) -> list[EpisodeLog]:
+        """Flies one chunk of ``episodes`` in lockstep to their ends; ``tick(k)`` is told of every k that end."""
         n = len(episodes)
         text = [instruction_features(e.instruction, self.instruction_length, self.vocab) for e in episodes]
         state = ChunkState(episodes, text, history, self.renderer.resolution)
@@ -147,7 +147,8 @@ class ClosedLoopWorld:
             state.push_history(rows, pos, depth_u8)
             seen = self._seen(state, rows, groups, stop_distance)
             state.end_step(rows, pos, hit_now, seen)
-            tick()
+            tick(int((state.reason[rows] != RUNNING).sum()))
+        tick(int((state.reason == RUNNING).sum()))  # those the step limit ends
         moved = np.flatnonzero(state.log_carry > 0)  # flown on since the last logged point
         flown.add(moved, state.pos[moved].copy())  # the log ends where the drone is
         return self._logs(episodes, state, flown, commanded, split, offset)

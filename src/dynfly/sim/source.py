@@ -15,6 +15,7 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 
+from dynfly.console import progress_bar
 from dynfly.data.cache import ArrayCache
 from dynfly.data.episode import Episode, EpisodeDataset
 from dynfly.data.source import SPLITS, check_split, keep_fraction
@@ -28,19 +29,6 @@ from dynfly.sim.rollout import ClosedLoopWorld
 from dynfly.sim.storage import arrays_to_cities, arrays_to_episodes, cities_to_arrays, episodes_to_arrays
 
 log = logging.getLogger(__name__)
-
-
-def _progress(enabled: bool):
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
-
-    return Progress(
-        TextColumn("[bold]embedded world[/] {task.description}"),
-        BarColumn(),
-        MofNCompleteColumn(),
-        TimeElapsedColumn(),
-        disable=not enabled,
-        transient=True,
-    )
 
 
 def generate(config: WorldConfig, progress: bool = False) -> tuple[list[City], dict[str, list[Episode]]]:
@@ -63,7 +51,7 @@ def generate(config: WorldConfig, progress: bool = False) -> tuple[list[City], d
     }
     renderer = Renderer(config.resolution)
     splits: dict[str, list[Episode]] = {}
-    with _progress(progress) as bar:
+    with progress_bar("embedded world", progress) as bar:
         for s_idx, split in enumerate(SPLITS):
             maps, categories = plan[split]
             n = config.episodes[split]
