@@ -63,7 +63,7 @@ def yaw_to_quat(yaw: Array) -> Array:
 
 
 def quat_to_yaw(q: Array) -> Array:
-    """Heading (radians) of quaternion(s) [x, y, z, w] (ZYX Euler yaw)."""
+    """Heading (radians) of unit quaternion(s) [x, y, z, w] (ZYX Euler yaw; the form assumes |q| = 1)."""
     x, y, z, w = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
     if isinstance(q, torch.Tensor):
         return torch.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
