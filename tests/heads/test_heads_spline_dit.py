@@ -361,3 +361,69 @@ def test_torch_compile_on_the_cpu_says_once_that_eager_is_faster_there(caplog) -
         assert head._integrator() is first
     warnings = [r.getMessage() for r in caplog.records if r.name == "dynfly.heads.spline_dit"]
     assert len(warnings) == 1 and "torch_compile=true on the CPU" in warnings[0]
+
+
+@pytest.mark.parametrize("inference_dtype", ["float32", "bfloat16"])
+def test_a_generate_under_autocast_leaves_the_plain_one_unchanged(inference_dtype: str) -> None:
+    """The time embeddings cached by a call inside a bf16 autocast region are those of a plain call: the next
+    plain generate equals a fresh head's bit for bit."""
+    head = _randomised(SplineDiTHead(CONTEXT_DIM, HORIZON, inference_dtype=inference_dtype, **TINY))
+    fresh = _randomised(SplineDiTHead(CONTEXT_DIM, HORIZON, inference_dtype=inference_dtype, **TINY))
+    intent, noise = _intent(), _noise()
+    with torch.autocast("cpu", dtype=torch.bfloat16):
+        head.generate(intent, noise=noise)
+    assert all(emb.dtype == head.inference_net().dtype for _w, _t, emb in head._time_cache.values())
+    assert torch.equal(head.generate(intent, noise=noise), fresh.generate(intent, noise=noise))
+
+
+@pytest.mark.parametrize("inference_dtype", ["float32", "bfloat16"])
+def test_generate_returns_float32_waypoints_under_autocast(inference_dtype: str) -> None:
+    head = _randomised(SplineDiTHead(CONTEXT_DIM, HORIZON, inference_dtype=inference_dtype, **TINY))
+    with torch.autocast("cpu", dtype=torch.bfloat16):
+        out = head.generate(_intent(), steps=2, noise=_noise())
+        eager = head.generate_eager(_intent(), steps=2, noise=_noise())
+    assert out.dtype == torch.float32 and eager.dtype == torch.float32
+
+
+def test_pseudo_labels_and_the_training_decode_are_float32_under_autocast() -> None:
+    """bf16-mixed training: the pseudo-label fit and the decode of ``Z + v`` stay float32 (and equal the plain fit)."""
+    head = _randomised(SplineDiTHead(CONTEXT_DIM, HORIZON, **TINY)).train()
+    expert = expert_waypoints(4) * 10
+    plain = head.pseudo_labels(expert)
+    with torch.autocast("cpu", dtype=torch.bfloat16):
+        labels = head.pseudo_labels(expert)
+        torch.manual_seed(0)
+        terms = head.loss(Intent(_intent(batch=4).context, expert[:, 4].clone()), expert)
+    assert labels.dtype == torch.float32 and torch.equal(labels, plain)
+    assert all(v.dtype == torch.float32 for v in terms.values())
+    terms["loss"].backward()
+
+
+def test_torch_compile_follows_a_shrinking_batch_without_recompiling_every_size() -> None:
+    """The closed loop samples a batch that shrinks as episodes end: after the first (static) compile one graph
+    with a dynamic batch serves the other sizes (batch 1, which Dynamo specialises, gets its own), far below
+    Dynamo's recompile limit; ``dynamic=False`` compiled one graph per size. The cheap ``eager`` backend stands in
+    for inductor: graph capture and guards are Dynamo's in both."""
+    from torch._dynamo.utils import counters
+
+    head = _randomised(SplineDiTHead(CONTEXT_DIM, HORIZON, torch_compile=True, **TINY))
+    head.compile_backend = "eager"
+
+    def check(batch: int) -> None:
+        intent, noise = _intent(batch=batch, seed=batch), _noise(batch=batch, seed=batch)
+        out = head.generate(intent, steps=2, noise=noise)
+        eager = head.generate_eager(intent, steps=2, noise=noise)
+        torch.testing.assert_close(out, eager, atol=FAST_ATOL, rtol=0)
+
+    torch._dynamo.reset()
+    counters.clear()
+    try:
+        check(6)
+        check(6)
+        assert counters["stats"]["unique_graphs"] == 1  # a fixed batch compiles once, for its exact shapes
+        for batch in (5, 4, 3, 2, 1, 6, 3, 1):
+            check(batch)
+        assert counters["stats"]["unique_graphs"] <= 3
+    finally:
+        torch._dynamo.reset()
+        counters.clear()

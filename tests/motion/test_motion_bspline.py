@@ -159,3 +159,39 @@ def test_decode_is_the_basis_product() -> None:
     ctrl = torch.randn(3, 8, 3)
     expected = torch.einsum("tn,bnc->btc", phi, ctrl)
     torch.testing.assert_close(bspline.decode(ctrl, phi), expected)
+
+
+def _metre_scale_ctrl(batch: int = 6, n_ctrl: int = 8) -> torch.Tensor:
+    """Control points a few metres to tens of metres out: where bf16 (8 mantissa bits) rounds by centimetres."""
+    gen = torch.Generator().manual_seed(3)
+    return (torch.randn(batch, n_ctrl, 3, generator=gen) * 3).cumsum(dim=1)
+
+
+@pytest.mark.parametrize("ctrl_dtype", [torch.float32, torch.bfloat16])
+def test_decode_under_autocast_is_the_float32_decode(ctrl_dtype: torch.dtype) -> None:
+    """bf16-mixed training / validation: the decode runs in float32, not in autocast's bf16 matmul."""
+    basis = bspline.basis_matrix(8, 3, 7)
+    ctrl = _metre_scale_ctrl().to(ctrl_dtype)
+    expected = bspline.decode(ctrl.float(), basis)
+    with torch.autocast("cpu", dtype=torch.bfloat16):
+        assert torch.matmul(basis, ctrl.float()).dtype == torch.bfloat16  # what an unguarded decode did
+        out = bspline.decode(ctrl, basis)
+    assert out.dtype == torch.float32 and torch.equal(out, expected)
+
+
+def test_fit_under_autocast_is_the_float32_fit() -> None:
+    basis = bspline.basis_matrix(8, 3, 7)
+    waypoints = bspline.decode(_metre_scale_ctrl(), basis)
+    fit = bspline.fitting_matrix(basis)
+    expected = bspline.apply_fit(waypoints, fit)
+    with torch.autocast("cpu", dtype=torch.bfloat16):
+        out = bspline.apply_fit(waypoints, fit)
+    assert out.dtype == torch.float32 and torch.equal(out, expected)
+
+
+def test_decode_outside_autocast_keeps_the_input_dtype() -> None:
+    basis = bspline.basis_matrix(8, 3, 7)
+    ctrl = _metre_scale_ctrl()
+    for dtype in (torch.float64, torch.float32, torch.bfloat16):
+        assert bspline.decode(ctrl.to(dtype), basis).dtype == dtype
+    torch.testing.assert_close(bspline.decode(ctrl, basis), torch.matmul(basis, ctrl), atol=0, rtol=0)

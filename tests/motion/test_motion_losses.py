@@ -141,3 +141,26 @@ def test_loss_configs_hold_the_paper_variants(option: str, dyn: tuple[float, flo
     assert (loss.fm, loss.pos, loss.tar, loss.alpha, loss.eps) == (1.0, 1.0, 0.1, 0.1, 1e-6)
     assert (loss.vel_max, loss.acc_max, loss.vel_bound, loss.acc_bound) == (None, None, 0.0, 0.0)
     assert loss == DynamicAwareLoss(vel=dyn[0], acc=dyn[1], head=dyn[2])
+
+
+@pytest.mark.parametrize("pred_dtype", [torch.float32, torch.bfloat16])
+def test_terms_under_autocast_are_the_float32_terms(pred_dtype: torch.dtype) -> None:
+    """bf16-mixed: every term (finite differences, heading, bounds) is computed in float32 on float32-cast inputs,
+    gradients included."""
+    gen = torch.Generator().manual_seed(5)
+    expert = (torch.randn(4, 9, 3, generator=gen) * 2).cumsum(dim=1)
+    pred = expert + 0.05 * torch.randn(expert.shape, generator=gen)
+    target = expert[:, 4].clone()
+    loss = DynamicAwareLoss(vel_max=1.0, acc_max=0.5, vel_bound=0.1, acc_bound=0.1)
+    leaf = pred.to(pred_dtype).requires_grad_()
+    ref_leaf = leaf.detach().float().requires_grad_()
+    expected = loss.compute(ref_leaf, expert, target)
+    expected["loss"].backward()
+    with torch.autocast("cpu", dtype=torch.bfloat16):
+        out = loss.compute(leaf, expert, target)
+    assert set(out) == set(expected)
+    for name, value in out.items():
+        assert value.dtype == torch.float32 and torch.equal(value, expected[name]), name
+    out["loss"].backward()
+    assert leaf.grad.dtype == pred_dtype
+    assert torch.equal(leaf.grad, ref_leaf.grad.to(pred_dtype))

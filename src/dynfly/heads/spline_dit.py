@@ -12,8 +12,11 @@ conditioning batched over the grid; nothing reads a tensor on the host inside th
 ``inference_dtype="bfloat16"`` runs a bf16 copy of the weights (refreshed when the weights change; the state is
 integrated in float32); on the CPU the inference copy's encoder weights are pre-packed for oneDNN (GELU and
 residual adds fused into the products); ``cuda_graph=True`` replays the whole sampler as one CUDA graph on CUDA inputs;
-``torch_compile=True`` runs the integration loop under ``torch.compile`` (compiled on the first call of each batch
-shape; the weights are then left unpacked, inductor lays them out itself).
+``torch_compile=True`` runs the integration loop under ``torch.compile`` with automatic dynamic shapes (the first
+batch size compiles static shapes, a second one a graph with a dynamic batch, batch 1 its own: a shrinking closed-loop
+batch stays within Dynamo's recompile limit; the weights are then left unpacked, inductor lays them out itself).
+The graphed sampler runs with autocast disabled (``inference_dtype`` alone sets its precision), and ``generate``
+returns float32 waypoints inside an autocast region too.
 :meth:`generate_eager` is the plain reference path the fast one is tested against.
 """
 
@@ -35,6 +38,7 @@ from dynfly.heads.layers import onednn_linear_available
 from dynfly.heads.spline_dit_net import SplineDiT
 from dynfly.motion import bspline, flow
 from dynfly.motion.losses import DynamicAwareLoss
+from dynfly.motion.precision import autocast_off
 from dynfly.types import Intent
 
 log = logging.getLogger(__name__)
@@ -49,6 +53,9 @@ class SplineDiTHead(TrajectoryHead):
     Sizes default to the paper's (hidden 512, 6 blocks, 8 heads, MLP ratio 4, 8 cubic control points, 10 Euler
     steps). ``fit_method`` / ``fit_weight``: how pseudo-labels are fitted (see :func:`dynfly.motion.fitting_matrix`).
     """
+
+    #: the ``torch.compile`` backend of ``torch_compile=True`` (torch's default; tests set the cheap ``"eager"``)
+    compile_backend: str = "inductor"
 
     def __init__(
         self,
@@ -117,6 +124,8 @@ class SplineDiTHead(TrajectoryHead):
         z = torch.randn_like(c_star)
         tau = torch.rand(c_star.shape[0], device=c_star.device)
         v = self.net(flow.interpolate(z, c_star, tau), tau, context, target).to(c_star.dtype)
+        # mean over control points and axes (and batch) = the paper's ||v - u||^2 / 3N: loss.fm = w weighs like
+        # the paper's lambda_FM = w / 3N (3N = 24 at N = 8)
         fm = F.mse_loss(v, flow.target_field(z, c_star))
         pred = bspline.decode(z + v, self.basis)
         return self.dyn_loss.compute(pred, expert, target, extra={"fm": fm})
@@ -124,7 +133,8 @@ class SplineDiTHead(TrajectoryHead):
     # ---- inference -----------------------------------------------------------------------------------------
     @torch.no_grad()
     def generate(self, intent: Intent, *, steps: int | None = None, noise: Tensor | None = None) -> Tensor:
-        """Waypoints ``[B, T, 3]``: ``steps`` (default ``self.steps``) of ``self.solver`` from ``noise`` ``[B, N, 3]``."""
+        """Waypoints ``[B, T, 3]`` (float32, inside autocast regions too): ``steps`` (default ``self.steps``) of
+        ``self.solver`` from ``noise`` ``[B, N, 3]``."""
         steps = self.steps if steps is None else steps
         flow.check_solver(self.solver, steps)
         context, target = head_inputs(intent, self.context_dim)
@@ -191,7 +201,12 @@ class SplineDiTHead(TrajectoryHead):
 
     # ---- internals -----------------------------------------------------------------------------------------
     def _integrator(self) -> Callable[..., Tensor]:
-        """:meth:`_integrate`, under ``torch.compile`` (built once, static shapes) when ``torch_compile`` is set."""
+        """:meth:`_integrate`, under ``torch.compile`` (built once) when ``torch_compile`` is set.
+
+        ``dynamic=None`` (automatic dynamic shapes): the first call compiles for its exact shapes (as a fixed batch
+        always did); a call with a new batch size recompiles once with a symbolic batch that later sizes reuse
+        (Dynamo specialises batch 1, one more graph), where ``dynamic=False`` compiled every size of a shrinking
+        closed-loop batch and hit the recompile limit after 8."""
         if not self.torch_compile:
             return self._integrate
         if self._compiled_integrate is None:
@@ -201,7 +216,9 @@ class SplineDiTHead(TrajectoryHead):
                     "and native encoder blocks, and measured 2-3x slower than the eager one at batch 1 "
                     "(python -m dynfly.bench --only sampling --compile); leave it off there"
                 )
-            self._compiled_integrate = torch.compile(self._integrate, dynamic=False)
+            self._compiled_integrate = torch.compile(
+                self._integrate, dynamic=None, backend=self.compile_backend
+            )
         return self._compiled_integrate
 
     def _integrate(
@@ -224,7 +241,10 @@ class SplineDiTHead(TrajectoryHead):
         return flow.sample_on_grid(velocity, noise, steps, self.solver, taus=taus)
 
     def _time_embeddings(self, net: SplineDiT, steps: int, device: torch.device) -> tuple[Tensor, Tensor]:
-        """The grid ``taus`` ``[K]`` and ``MLP_tau(Embed(taus))`` ``[K, d]``, cached per (steps, solver, device, dtype)."""
+        """The grid ``taus`` ``[K]`` and ``MLP_tau(Embed(taus))`` ``[K, d]``, cached per (steps, solver, device, dtype).
+
+        Computed with autocast disabled, in the network's dtype: a cached embedding never depends on whether the
+        call that filled the cache ran inside an autocast region (the key does not say so)."""
         if torch.compiler.is_exporting():  # traced on fake tensors: nothing to cache, computed in the program
             taus = flow.time_grid(steps, self.solver, device=device)
             return taus, net.time_embedding(taus)
@@ -233,12 +253,15 @@ class SplineDiTHead(TrajectoryHead):
         hit = self._time_cache.get(key)
         if hit is None or hit[0] != weights:
             taus = flow.time_grid(steps, self.solver, device=device)
-            hit = (weights, taus, net.time_embedding(taus))
+            with autocast_off(device):
+                hit = (weights, taus, net.time_embedding(taus))
             self._time_cache[key] = hit
         return hit[1], hit[2]
 
     def _graphed(self, context: Tensor, target: Tensor, noise: Tensor, steps: int) -> GraphedSampler:
-        """The captured sampler for these shapes / dtypes / steps and the current inference weights."""
+        """The captured sampler for these shapes / dtypes / steps and the current inference weights (captured and
+        replayed with autocast disabled, see :class:`GraphedSampler`: the same graph serves calls in and out of
+        autocast regions)."""
         net = self.inference_net()
         key = (
             tuple(context.shape),

@@ -12,6 +12,8 @@ from __future__ import annotations
 import torch
 from torch import Tensor
 
+from dynfly.motion.precision import float32_under_autocast
+
 #: fitting methods of :func:`fitting_matrix`.
 FIT_METHODS: tuple[str, ...] = ("pinv", "ridge", "smooth")
 
@@ -141,8 +143,11 @@ def fit_control_points(
     return apply_fit(waypoints, fitting_matrix(basis, method, weight).to(waypoints.dtype))
 
 
+@float32_under_autocast
 def apply_fit(waypoints: Tensor, fit: Tensor) -> Tensor:
-    """``fit`` ``[n_ctrl, T]`` applied to waypoints ``[B, T, 3]`` -> control points ``[B, n_ctrl, 3]``."""
+    """``fit`` ``[n_ctrl, T]`` applied to waypoints ``[B, T, 3]`` -> control points ``[B, n_ctrl, 3]``.
+
+    Under autocast: computed in (at least) float32 with autocast disabled (:mod:`dynfly.motion.precision`)."""
     if waypoints.shape[-2] != fit.shape[1]:
         raise ValueError(
             f"fit_control_points: waypoints have T={waypoints.shape[-2]} steps, the basis expects {fit.shape[1]}"
@@ -150,8 +155,12 @@ def apply_fit(waypoints: Tensor, fit: Tensor) -> Tensor:
     return torch.matmul(fit, waypoints)
 
 
+@float32_under_autocast
 def decode(ctrl: Tensor, basis: Tensor) -> Tensor:
-    """Control points ``[B, n_ctrl, 3]`` -> waypoints ``[B, T, 3]`` through the basis ``[T, n_ctrl]``."""
+    """Control points ``[B, n_ctrl, 3]`` -> waypoints ``[B, T, 3]`` through the basis ``[T, n_ctrl]``.
+
+    Under autocast: computed in (at least) float32 with autocast disabled (a bf16 decode rounds positions by
+    centimetres), so the waypoints are float32 there; elsewhere in ``ctrl``'s dtype."""
     if ctrl.shape[-2] != basis.shape[1]:
         raise ValueError(
             f"decode: {ctrl.shape[-2]} control points given, the basis has n_ctrl={basis.shape[1]}"

@@ -24,6 +24,8 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor
 
+from dynfly.motion.precision import float32_under_autocast
+
 #: trajectory terms always reported by :meth:`DynamicAwareLoss.terms`.
 TRAJECTORY_TERMS: tuple[str, ...] = ("pos", "vel", "acc", "head", "tar")
 #: terms a head passes in through ``extra``.
@@ -128,11 +130,14 @@ class DynamicAwareLoss:
             "acc_bound": self.acc_bound,
         }
 
+    @float32_under_autocast
     def terms(self, pred: Tensor, expert: Tensor, target: Tensor) -> dict[str, Tensor]:
         """Scalar terms for ``pred`` and ``expert`` ``[B, T, 3]`` and ``target`` ``[B, 3]``.
 
         Terms with zero weight are still reported (computed without autograd, so they cost no backward).
         ``vel_bound`` / ``acc_bound`` appear only when ``vel_max`` / ``acc_max`` is set.
+        Under autocast (``bf16-mixed``) the inputs are cast to float32 and every term is computed with autocast
+        disabled: finite differences of bf16 positions keep only a few digits.
         """
         _check_shapes(pred, expert, target)
         horizon = pred.shape[1]
