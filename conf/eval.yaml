@@ -17,3 +17,5 @@ inference:
   dtype: null
   cuda_graph: null
   torch_compile: null
+# The closed-loop settings (`eval.*`) are rollout/default.yaml's, not the ones the checkpoint's training run flew
+# its test with (a debug=fast run: eval.max_steps=12); each one that differs is logged, and metrics.json records them.

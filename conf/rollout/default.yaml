@@ -10,3 +10,4 @@ success_radius: 20.0     # SR / OSR radius (m, 3-D)
 ndtw_eta: 3.0            # NDTW normaliser (paper: 3.0; AerialVLN: 20)
 steps: null              # sampler steps at evaluation (null: the head's default)
 plot_episodes: 4         # episodes drawn in the top-down and 3-D plots
+device: auto             # where the policy runs: auto (CUDA when available, else the CPU), cpu, cuda, cuda:N

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import logging
+import re
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
@@ -10,15 +11,69 @@ import torch
 from omegaconf import DictConfig
 from torch import Tensor
 
+from dynfly.errors import ConfigError
+
 log = logging.getLogger(__name__)
 
 Policy = Callable[[dict[str, Tensor]], Tensor]
 
+#: the values ``eval.device`` takes
+DEVICE_CHOICES = "auto, cpu, cuda, cuda:N"
 
-def module_policy(module, steps: int | None = None) -> Policy:
-    """A rollout policy from a :class:`~dynfly.module.MotionModule`: batch -> waypoints ``[B, T, 3]`` body frame."""
+
+def closed_loop_device(setting: str | None = "auto") -> torch.device:
+    """The device of ``eval.device``: ``auto`` (None too) is CUDA when available, else the CPU; ``cpu``, ``cuda``,
+    ``cuda:N``. CUDA asked for where there is none (or ``cuda:N`` past the last GPU) is a :class:`ConfigError`."""
+    value = "auto" if setting is None else str(setting).strip().lower()
+    if value == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    if value == "cpu":
+        return torch.device("cpu")
+    if value != "cuda" and not re.fullmatch(r"cuda:\d+", value):
+        raise ConfigError(f"eval.device={setting!r}: unknown; known: {DEVICE_CHOICES}")
+    if not torch.cuda.is_available():
+        raise ConfigError(
+            f"eval.device={setting!r}: CUDA is not available on this machine (torch.cuda.is_available() is "
+            "False); use eval.device=auto or eval.device=cpu"
+        )
+    device = torch.device(value)
+    count = torch.cuda.device_count()
+    if device.index is not None and device.index >= count:
+        raise ConfigError(
+            f"eval.device={setting!r}: this machine has {count} CUDA device(s): cuda:0..cuda:{count - 1}"
+        )
+    return device
+
+
+def cuda_graph_unused(module, device: torch.device) -> str | None:
+    """The warning for a head asked to replay its sampler as a CUDA graph while the closed loop runs off CUDA."""
+    if not getattr(getattr(module, "head", None), "cuda_graph", False) or device.type == "cuda":
+        return None
+    return (
+        f"inference.cuda_graph=true has no effect: the closed loop runs on the {device.type} "
+        "(eval.device=cuda or auto on a CUDA machine uses it); the sampler runs without a CUDA graph"
+    )
+
+
+def closed_loop_policy(module, eval_cfg: DictConfig, device: torch.device) -> tuple[Policy, list[str]]:
+    """:func:`module_policy` on ``device`` with ``eval_cfg.steps``, and the warnings logged on the way (a CUDA-graph
+    request that cannot apply on ``device``)."""
+    warnings = [w for w in [cuda_graph_unused(module, device)] if w]
+    for warning in warnings:
+        log.warning(warning)
+    return module_policy(module, eval_cfg.get("steps"), device), warnings
+
+
+def module_policy(module, steps: int | None = None, device: torch.device | str | None = None) -> Policy:
+    """A rollout policy from a :class:`~dynfly.module.MotionModule`: batch -> waypoints ``[B, T, 3]`` body frame.
+
+    ``device``: where the module runs (moved there); None keeps it where it is."""
     module.eval()
-    device = next(iter(module.parameters()), torch.zeros(())).device
+    if device is not None:
+        device = torch.device(device)
+        module.to(device)
+    else:
+        device = next(iter(module.parameters()), torch.zeros(())).device
 
     @torch.inference_mode()
     def policy(batch: dict[str, Tensor]) -> Tensor:

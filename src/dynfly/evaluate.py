@@ -4,7 +4,12 @@ checkpoint.
 The front-end, head and data source are rebuilt from the resolved config stored inside the checkpoint
 (``data=...`` on the command line replaces the stored data config; ``inference.dtype`` / ``cuda_graph`` /
 ``torch_compile`` set the head's sampler fast paths for this evaluation). Results go to ``metrics.json`` in the run
-dir, with the inference settings applied.
+dir, with the inference settings applied, the effective ``eval`` settings and the device the closed loop ran on.
+
+``eval.*`` defaults to ``conf/eval.yaml``'s (e.g. ``eval.max_steps=200``), not to the settings the checkpoint's
+training run flew its own closed-loop test with; each setting that differs from that run's is logged, so the two
+runs' numbers can be told apart. ``eval.device`` (``auto``: CUDA when available, else the CPU; ``cpu``, ``cuda``,
+``cuda:N``) is where the policy runs.
 """
 
 from __future__ import annotations
@@ -16,6 +21,8 @@ from typing import Any
 
 import hydra
 from omegaconf import DictConfig, OmegaConf
+
+from dynfly.errors import ConfigError
 
 log = logging.getLogger(__name__)
 warnings.filterwarnings("ignore", message=".*LeafSpec.*", category=FutureWarning)
@@ -29,16 +36,51 @@ def load_run_config(ckpt_path: str | Path) -> tuple[DictConfig, dict]:
     return OmegaConf.create(config), checkpoint
 
 
+def _spelt(value: Any) -> str:
+    """A config value as an override spells it (``null``, ``true``, ``[test_seen,unseen_map]``)."""
+    if value is None:
+        return "null"
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, list | tuple):
+        return "[" + ",".join(_spelt(v) for v in value) + "]"
+    return str(value)
+
+
+def _plain(node: Any) -> dict:
+    return OmegaConf.to_container(node, resolve=True) if OmegaConf.is_config(node) else dict(node or {})
+
+
+def eval_differences(run_eval: Any, this_eval: Any) -> list[str]:
+    """One line per ``eval`` setting of this evaluation that differs from the checkpoint's training run's (settings
+    the run's config does not have, e.g. added since, are left out)."""
+    run, this = _plain(run_eval), _plain(this_eval)
+    return [
+        f"the training run's closed loop used eval.{key}={_spelt(run[key])}; this evaluation uses {_spelt(value)}"
+        for key, value in this.items()
+        if key in run and run[key] != value
+    ]
+
+
 def evaluate(cfg: DictConfig) -> dict[str, Any]:
     import lightning.pytorch as pl
 
     from dynfly.build import build_datamodule, build_module
-    from dynfly.closed_loop import module_policy, run_closed_loop
+    from dynfly.closed_loop import closed_loop_device, closed_loop_policy, run_closed_loop
     from dynfly.heads.inference import apply_inference_settings
     from dynfly.run_info import git_revision, write_metrics
     from dynfly.train import output_dir
 
-    run_cfg, checkpoint = load_run_config(cfg.ckpt_path)
+    if OmegaConf.is_missing(cfg, "ckpt_path") or cfg.get("ckpt_path") in (None, ""):
+        raise ConfigError(
+            "ckpt_path is required: the checkpoint to evaluate, e.g. "
+            "`python -m dynfly.evaluate ckpt_path=logs/<task>/runs/<time>/checkpoints/last.ckpt`"
+        )
+    device = closed_loop_device(cfg.eval.get("device"))
+    try:
+        run_cfg, checkpoint = load_run_config(cfg.ckpt_path)
+    except (FileNotFoundError, ValueError) as exc:  # the messages name ckpt_path and the file
+        raise ConfigError(str(exc)) from exc
     if cfg.get("data") is not None:
         run_cfg.data = cfg.data
     module = build_module(run_cfg)
@@ -49,7 +91,11 @@ def evaluate(cfg: DictConfig) -> dict[str, Any]:
     datamodule = build_datamodule(run_cfg)
     out = output_dir(cfg)
     pl.seed_everything(int(cfg.seed), workers=True)
-    policy = None if cfg.policy == "expert" else module_policy(module, cfg.eval.get("steps"))
+    for line in eval_differences(run_cfg.get("eval"), cfg.eval):
+        log.info(line)
+    policy, eval_warnings = None, []
+    if cfg.policy != "expert":
+        policy, eval_warnings = closed_loop_policy(module, cfg.eval, device)
     closed = run_closed_loop(
         datamodule.source, policy, cfg.eval, int(run_cfg.horizon), int(datamodule.history), out
     )
@@ -61,9 +107,14 @@ def evaluate(cfg: DictConfig) -> dict[str, Any]:
         "global_step": int(checkpoint.get("global_step", 0)),
         "options": OmegaConf.to_container(run_cfg.options) if run_cfg.get("options") else {},
         "inference": inference,
+        "eval": OmegaConf.to_container(cfg.eval, resolve=True),
         "git_revision": git_revision(),
         "closed_loop": closed,
     }
+    if cfg.policy != "expert":
+        metrics["closed_loop_device"] = str(device)
+    if eval_warnings:
+        metrics["warnings"] = eval_warnings
     write_metrics(out / "metrics.json", **metrics)
     log.info("metrics written to %s", out / "metrics.json")
     return metrics
@@ -71,10 +122,12 @@ def evaluate(cfg: DictConfig) -> dict[str, Any]:
 
 @hydra.main(version_base="1.3", config_path="conf", config_name="eval")
 def main(cfg: DictConfig) -> None:
+    from dynfly.cli_errors import reported_errors
     from dynfly.train import route_lightning_logs_through_hydra
 
-    route_lightning_logs_through_hydra()
-    evaluate(cfg)
+    with reported_errors("dynfly.evaluate"):
+        route_lightning_logs_through_hydra()
+        evaluate(cfg)
 
 
 if __name__ == "__main__":

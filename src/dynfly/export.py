@@ -1,7 +1,10 @@
 """Export a trained motion layer's whole sampler as one self-contained file (torch.export, TorchScript or ONNX).
 
-``python -m dynfly.export ckpt_path=run/checkpoints/last.ckpt format=pt2|torchscript|onnx out=motion.pt2``
+``python -m dynfly.export ckpt_path=run/checkpoints/last.ckpt out=motion.pt2 [format=pt2|torchscript|onnx]``
 ``[steps=10] [tokens=M] [opset=17]``
+
+Without ``format``, the extension of ``out`` names it (``.pt2``; ``.onnx``; ``.pt`` or ``.ts``: TorchScript; any other:
+pt2); a ``format`` that contradicts a known extension is an error.
 
 The exported program maps ``(context, target[, noise])`` -> ``waypoints``: every flow step, the B-spline decode
 included; ``noise`` is an input (none for deterministic heads), so a run is reproducible.
@@ -28,11 +31,54 @@ import torch
 from omegaconf import OmegaConf
 from torch import Tensor, nn
 
+from dynfly.errors import ConfigError
 from dynfly.heads.base import TrajectoryHead
 from dynfly.motion_layer import MotionLayer
 from dynfly.types import Intent
 
 FORMATS: tuple[str, ...] = ("pt2", "torchscript", "onnx")
+#: file extension -> the format it names
+EXTENSIONS: dict[str, str] = {".pt2": "pt2", ".onnx": "onnx", ".pt": "torchscript", ".ts": "torchscript"}
+#: head attributes of dynfly's own eager sampler, and the value a portable program needs: a bf16 weight copy, a
+#: ``torch.compile``d loop (which torch.jit.trace / the ONNX exporter cannot trace) or a CUDA graph are not
+#: carried into the file
+PORTABLE_SAMPLER: dict[str, object] = {
+    "inference_dtype": "float32",
+    "torch_compile": False,
+    "cuda_graph": False,
+}
+
+USAGE = """usage: python -m dynfly.export ckpt_path=CKPT out=FILE [format=pt2|torchscript|onnx] [steps=N] [tokens=M]
+                               [opset=17]
+
+Export a dynfly checkpoint's motion layer (its whole sampler) as one self-contained file.
+
+  ckpt_path  a checkpoint written by python -m dynfly.train (required)
+  out        the file to write (required); its extension names the format when format= is not given:
+             .pt2 -> pt2 (torch.export), .onnx -> onnx, .pt / .ts -> torchscript, any other -> pt2
+  format     pt2, torchscript or onnx (must agree with a .pt2 / .onnx / .pt / .ts extension)
+  steps      sampler steps baked into the program (default: the head's)
+  tokens     context tokens M for front-ends that emit [B, M, D] (default: the checkpoint's front-end's)
+  opset      ONNX opset, >= 17 (default 17)"""
+
+
+def resolve_format(out: str | Path, format: str | None = None) -> str:
+    """The export format of ``out``: ``format`` when given (checked against a known extension of ``out``), else
+    the one the extension names (pt2 for any other); a :class:`ConfigError` names the contradiction."""
+    suffix = Path(out).suffix.lower()
+    implied = EXTENSIONS.get(suffix)
+    if format is None:
+        return implied or "pt2"
+    format = str(format)
+    if format not in FORMATS:
+        raise ConfigError(f"format={format!r}: unknown; known: {', '.join(FORMATS)}")
+    if implied is not None and implied != format:
+        known = ", ".join(f"{ext} = {fmt}" for ext, fmt in EXTENSIONS.items())
+        raise ConfigError(
+            f"format={format} contradicts out={str(out)!r}, whose extension {suffix} names {implied} ({known}); "
+            f"drop format= or name the file for {format}"
+        )
+    return format
 
 
 def noise_shape(head: TrajectoryHead) -> tuple[int, ...] | None:
@@ -84,23 +130,28 @@ def example_inputs(layer: MotionLayer, batch: int = 2, tokens: int | None = None
 def export(
     layer: MotionLayer,
     out: str | Path,
-    format: str = "pt2",
+    format: str | None = None,
     steps: int | None = None,
     tokens: int | None = None,
     opset: int = 17,
 ) -> Path:
-    """Write ``layer``'s sampler (``steps`` flow steps, None: the head's default) to ``out``; returns the path."""
-    if format not in FORMATS:
-        raise ValueError(f"format={format!r}: unknown; known: {', '.join(FORMATS)}")
+    """Write ``layer``'s sampler (``steps`` flow steps, None: the head's default) to ``out``; returns the path.
+
+    ``format``: pt2, torchscript or onnx; None: the one ``out``'s extension names (see :func:`resolve_format`)."""
+    format = resolve_format(out, format)
     if opset < 17:
-        raise ValueError(f"opset={opset}: the ONNX export needs opset >= 17")
+        raise ConfigError(f"opset={opset}: the ONNX export needs opset >= 17")
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     layer = layer.cpu().eval()
     ns = noise_shape(layer.head)
     head = copy.deepcopy(layer.head).requires_grad_(False)  # the file's outputs need no autograd
-    if hasattr(head, "inference_dtype"):
-        head.inference_dtype = "float32"  # a portable program: bf16 copies are the eager sampler's choice
+    for (
+        attribute,
+        portable,
+    ) in PORTABLE_SAMPLER.items():  # the eager sampler's fast paths stay out of the file
+        if hasattr(head, attribute):
+            setattr(head, attribute, portable)
     program = SamplerProgram(head, steps, ns is not None).eval()
     inputs = example_inputs(layer, batch=2, tokens=tokens)
     names = ["context", "target", "noise"][: len(inputs)]
@@ -161,30 +212,50 @@ def _write(
 
 
 def main(argv: list[str] | None = None) -> Path:
-    """``key=value`` arguments: ckpt_path, out, format (pt2, torchscript or onnx), steps, tokens (context tokens
-    M), opset."""
-    args = OmegaConf.from_cli(list(sys.argv[1:] if argv is None else argv))
+    """``key=value`` arguments: ckpt_path, out, format (pt2, torchscript or onnx; default: from ``out``'s
+    extension), steps, tokens (context tokens M), opset. ``-h`` / ``--help`` prints the usage.
+
+    A bad argument, a missing or foreign checkpoint, or a format the extension contradicts exits with status 1 and
+    one line naming it (``HYDRA_FULL_ERROR=1``: the traceback, as for the Hydra entry points)."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if any(a in ("-h", "--help", "help") for a in argv):
+        print(USAGE)
+        raise SystemExit(0)
+    args = OmegaConf.from_cli(argv)
     known = {"ckpt_path", "out", "format", "steps", "tokens", "opset"}
     unknown = sorted(set(args) - known)
     if unknown:
-        raise SystemExit(f"dynfly.export: unknown argument(s) {unknown}; known: {', '.join(sorted(known))}")
+        raise SystemExit(
+            f"dynfly.export: unknown argument(s) {unknown}; known: {', '.join(sorted(known))} (--help: usage)"
+        )
     for key in ("ckpt_path", "out"):
         if args.get(key) is None:
-            raise SystemExit(f"dynfly.export: {key}=... is required")
-    layer = MotionLayer.from_checkpoint(args.ckpt_path)
-    tokens = args.get("tokens")
-    if tokens is None:
-        fe = layer.config.get("front_end", {})
-        tokens = fe.get("tokens") if fe.get("context_tokens") else None
-    path = export(
-        layer,
-        args.out,
-        format=str(args.get("format", "pt2")),
-        steps=args.get("steps"),
-        tokens=tokens,
-        opset=int(args.get("opset", 17)),
-    )
-    print(f"dynfly.export: wrote {path}")
+            raise SystemExit(f"dynfly.export: {key}=... is required (--help: usage)")
+    from dynfly.cli_errors import full_error, user_errors
+
+    try:
+        format = resolve_format(args.out, args.get("format"))  # before the checkpoint is read
+        try:
+            layer = MotionLayer.from_checkpoint(args.ckpt_path)
+        except (FileNotFoundError, ValueError) as exc:  # the messages name ckpt_path and the file
+            raise ConfigError(str(exc)) from exc
+        tokens = args.get("tokens")
+        if tokens is None:
+            fe = layer.config.get("front_end", {})
+            tokens = fe.get("tokens") if fe.get("context_tokens") else None
+        path = export(
+            layer,
+            args.out,
+            format=format,
+            steps=args.get("steps"),
+            tokens=tokens,
+            opset=int(args.get("opset", 17)),
+        )
+    except user_errors() as exc:
+        if full_error():
+            raise
+        raise SystemExit(f"dynfly.export: error: {exc}") from exc
+    print(f"dynfly.export: wrote {path} ({format})")
     return path
 
 

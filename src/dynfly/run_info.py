@@ -10,12 +10,18 @@ from typing import Any
 
 
 def git_revision() -> str | None:
-    """The checked-out commit (with ``-dirty`` when there are local changes), or None outside a git work tree."""
+    """The checked-out commit (with ``-dirty`` when tracked files have local changes; untracked files, e.g. a new
+    plugin folder, do not count), or None outside a git work tree."""
     try:
         rev = subprocess.run(
             ["git", "rev-parse", "HEAD"], capture_output=True, text=True, timeout=5, check=True
         )
-        dirty = subprocess.run(["git", "status", "--porcelain"], capture_output=True, text=True, timeout=5)
+        dirty = subprocess.run(
+            ["git", "status", "--porcelain", "--untracked-files=no"],
+            capture_output=True,
+            text=True,
+            timeout=5,
+        )
     except (OSError, subprocess.SubprocessError):
         return None
     return rev.stdout.strip() + ("-dirty" if dirty.stdout.strip() else "")

@@ -44,11 +44,13 @@ def train(cfg: DictConfig) -> dict[str, Any]:
     from hydra.utils import instantiate
 
     from dynfly.build import build_datamodule, build_module
-    from dynfly.closed_loop import module_policy, run_closed_loop
+    from dynfly.closed_loop import closed_loop_device, closed_loop_policy, run_closed_loop
     from dynfly.run_info import git_revision, hydra_choices, write_metrics
 
     if cfg.policy not in ("model", "expert"):
         raise ConfigError(f"policy must be 'model' or 'expert', got {cfg.policy!r}")
+    # checked before training, so a bad eval.device cannot cost a whole fit
+    device = closed_loop_device(cfg.eval.get("device")) if cfg.closed_loop else None
     out = output_dir(cfg)
     pl.seed_everything(int(cfg.seed), workers=True)
     datamodule = build_datamodule(cfg)
@@ -72,9 +74,12 @@ def train(cfg: DictConfig) -> dict[str, Any]:
         open_loop = {k.removeprefix("val/"): float(v) for k, v in (results[0] if results else {}).items()}
 
     closed = {}
+    eval_warnings: list[str] = []
     if cfg.closed_loop and trainer.is_global_zero:
         pl.seed_everything(int(cfg.seed), workers=True)
-        policy = None if cfg.policy == "expert" else module_policy(module, cfg.eval.get("steps"))
+        policy = None
+        if cfg.policy == "model":  # Lightning's teardown left the module on the CPU: eval.device places it
+            policy, eval_warnings = closed_loop_policy(module, cfg.eval, device)
         closed = run_closed_loop(
             datamodule.source, policy, cfg.eval, int(cfg.horizon), int(datamodule.history), out, loggers
         )
@@ -91,6 +96,10 @@ def train(cfg: DictConfig) -> dict[str, Any]:
         "open_loop": open_loop,
         "closed_loop": closed,
     }
+    if closed and cfg.policy == "model":
+        metrics["closed_loop_device"] = str(device)
+    if eval_warnings:
+        metrics["warnings"] = eval_warnings
     if trainer.is_global_zero:
         write_metrics(out / "metrics.json", **metrics)
         log.info("metrics written to %s", out / "metrics.json")
@@ -136,8 +145,11 @@ def route_lightning_logs_through_hydra() -> None:
 
 @hydra.main(version_base="1.3", config_path="conf", config_name="train")
 def main(cfg: DictConfig) -> float | None:
-    route_lightning_logs_through_hydra()
-    metrics = train(cfg)
+    from dynfly.cli_errors import reported_errors
+
+    with reported_errors("dynfly.train"):
+        route_lightning_logs_through_hydra()
+        metrics = train(cfg)
     return metrics["open_loop"].get("ADE")
 
 

@@ -9,7 +9,7 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from dynfly.aggregate.run import aggregate, print_aggregate
+from dynfly.aggregate.run import Aggregate, aggregate, print_aggregate
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -29,10 +29,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.run and not args.rerun_missing:
         parser.error("--run needs --rerun-missing")
+    problem = _not_a_sweep(args.sweep_dir)
+    if problem:
+        print(f"{parser.prog}: error: {problem}", file=sys.stderr)
+        return 1
     result = aggregate(args.sweep_dir, args.out, figure=not args.no_figure, entry=args.entry)
     if not args.rerun_missing:
         print_aggregate(result)
         return 0
+    if not result.rerun:
+        # on stderr: stdout holds only commands, so that it can be piped into a shell
+        print(_nothing_to_rerun(result), file=sys.stderr)
     if not args.run:
         for command in result.rerun:
             print(shlex.join(command))
@@ -43,3 +50,24 @@ def main(argv: Sequence[str] | None = None) -> int:
         worst = max(worst, subprocess.run([sys.executable, *command[1:]], check=False).returncode)
     print_aggregate(aggregate(args.sweep_dir, args.out, figure=not args.no_figure, entry=args.entry))
     return worst
+
+
+def _not_a_sweep(sweep_dir: Path) -> str | None:
+    """Why ``sweep_dir`` cannot be aggregated (missing, not a folder, no ``multirun.yaml``), or None."""
+    if not sweep_dir.exists():
+        return f"{sweep_dir}: no such directory"
+    if not sweep_dir.is_dir():
+        return f"{sweep_dir}: not a directory (SWEEP_DIR is the folder of a Hydra multirun)"
+    if not (sweep_dir / "multirun.yaml").is_file():
+        return f"{sweep_dir}: no multirun.yaml in it (SWEEP_DIR is the folder of a Hydra multirun)"
+    return None
+
+
+def _nothing_to_rerun(result: Aggregate) -> str:
+    status = result.status
+    if status.expected is None:
+        return (
+            f"no failed job in {result.sweep_dir}: nothing to rerun ({len(status.done)} finished; its sweeper is not "
+            "Hydra's BasicSweeper, so jobs that never ran cannot be listed)"
+        )
+    return f"no job is missing: all {len(status.expected)} expected jobs of {result.sweep_dir} finished; nothing to rerun"

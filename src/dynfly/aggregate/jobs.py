@@ -12,6 +12,8 @@ from omegaconf import OmegaConf
 from dynfly.aggregate.overrides import SEED_KEY, Overrides, canonical, split_override
 
 METRICS_FILE = "metrics.json"
+#: how Hydra's job log spells an error record (``[time][logger][ERROR] - message``)
+_ERROR_MARK = "][ERROR] - "
 
 
 @dataclass
@@ -41,7 +43,8 @@ def load_job(path: Path) -> Job:
     overrides = canonical(OmegaConf.to_container(OmegaConf.load(path / ".hydra" / "overrides.yaml")) or [])
     metrics_path = path / METRICS_FILE
     if not metrics_path.exists():
-        return Job(path, overrides, None, f"no {METRICS_FILE}")
+        error = logged_error(path)
+        return Job(path, overrides, None, f"no {METRICS_FILE}" + (f"; {error}" if error else ""))
     try:
         result = json.loads(metrics_path.read_text())
     except json.JSONDecodeError as error:
@@ -52,6 +55,20 @@ def load_job(path: Path) -> Job:
     if not isinstance(result.get("closed_loop"), dict):
         return Job(path, overrides, result, f"{METRICS_FILE} has no 'closed_loop' block")
     return Job(path, overrides, result, "ok")
+
+
+def logged_error(path: Path) -> str | None:
+    """The last error a job folder's Hydra log (``train.log``, ``evaluate.log``) recorded, as ``LOG: message``
+    (the entry points log the one-line reason a job stopped there), or None."""
+    for log_file in sorted(path.glob("*.log")):
+        try:
+            lines = log_file.read_text(errors="replace").splitlines()
+        except OSError:
+            continue
+        errors = [line.split(_ERROR_MARK, 1)[1] for line in lines if _ERROR_MARK in line]
+        if errors:
+            return f"{log_file.name}: {errors[-1]}"
+    return None
 
 
 def find_jobs(sweep_dir: Path) -> list[Job]:

@@ -133,8 +133,9 @@ def print_aggregate(result: Aggregate, console: Any = None) -> None:
     for job in status.duplicates:
         console.print(f"  [dim]superseded by a later run[/dim] {job.path}")
     if result.rerun:
+        complete = f"python -m dynfly.aggregate {shlex.quote(str(result.sweep_dir))} --rerun-missing --run"
         console.print(
-            "complete the sweep with `python -m dynfly.aggregate SWEEP_DIR --rerun-missing --run`, or:"
+            f"complete the sweep with `{complete}`, or:", soft_wrap=True, markup=False, highlight=False
         )
         for command in result.rerun:
             console.print("  " + shlex.join(command), soft_wrap=True, markup=False, highlight=False)

@@ -106,6 +106,8 @@ def table_specs(config: DictConfig | None, jobs: Sequence[Job]) -> list[dict]:
     name = table_cfg.get("name") or "results"
     found = {s for j in jobs if j.ok for s in j.result["closed_loop"]}  # type: ignore[index]
     present = [s for s in REPORT_SPLITS if s in found] + sorted(found - set(REPORT_SPLITS))
+    if not present:  # no finished job (all failed): the report's splits as empty cells, the rows still listed
+        present = list(REPORT_SPLITS)
     out = []
     for i, spec in enumerate(specs):
         unknown = set(spec) - {"key", "title", "paper", "splits", "difficulties", "metrics", "improvement"}

@@ -86,7 +86,23 @@ def main(argv: Sequence[str] | None = None) -> int:
     found = problems(discovery, listing, args.check)
     for message in found:
         console.print(f"[red]problem:[/red] {message}", highlight=False, soft_wrap=True)
+    if args.check and not found:
+        console.print(check_passed(discovery, listing), highlight=False, soft_wrap=True)
     return 1 if args.check and found else 0
+
+
+def _plural(n: int, word: str) -> str:
+    return f"{n} {word}" + ("" if n == 1 else "s")
+
+
+def check_passed(discovery: Discovery, listing: list[Row]) -> str:
+    """The line ``--check`` ends with when it finds nothing: what was imported and how many options were compared."""
+    checked = [row for row in listing if row.option.plugin is not None and row.target is not None]
+    plugins = _plural(len(discovery.usable), "plugin")
+    return (
+        f"check passed: every plugin imported ({plugins}; {_plural(len(checked), 'plugin option')} whose _target_ "
+        f"resolves) and no option collides ({_plural(len(listing), 'option')} listed)"
+    )
 
 
 if __name__ == "__main__":
