@@ -64,6 +64,12 @@ def closed_loop_policy(module, eval_cfg: DictConfig, device: torch.device) -> tu
     return module_policy(module, eval_cfg.get("steps"), device), warnings
 
 
+def success_summary(report: dict) -> str:
+    """``"SR test_seen 45.0, unseen_map 62.5, ..."``: the Full-group success rate of each split of ``report``."""
+    rates = [f"{split} {groups['full']['SR']:.1f}" for split, groups in report.items() if "full" in groups]
+    return "SR " + ", ".join(rates)
+
+
 def module_policy(module, steps: int | None = None, device: torch.device | str | None = None) -> Policy:
     """A rollout policy from a :class:`~dynfly.module.MotionModule`: batch -> waypoints ``[B, T, 3]`` body frame.
 
@@ -127,6 +133,7 @@ def run_closed_loop(
 
     Returns ``{}`` when the source has no world (real data needs its own simulator).
     """
+    from dynfly.cli_errors import in_multirun
     from dynfly.metrics.report import closed_loop_report, print_report
 
     world = source.world()
@@ -139,7 +146,11 @@ def run_closed_loop(
     report = closed_loop_report(
         logs, eta=float(eval_cfg.ndtw_eta), success_radius=float(eval_cfg.success_radius)
     )
-    print_report(report, where=str(Path(output_dir) / "metrics.json"))
+    where = str(Path(output_dir) / "metrics.json")
+    if in_multirun():  # one line per job: the sweep prints its own tables at the end
+        log.info("closed loop: %s (every metric in %s)", success_summary(report), where)
+    else:
+        print_report(report, where=where)
     if int(eval_cfg.plot_episodes) > 0 and logs:
         from dynfly.sim.plots import plot_episodes
 
