@@ -146,10 +146,8 @@ def export(
     layer = layer.cpu().eval()
     ns = noise_shape(layer.head)
     head = copy.deepcopy(layer.head).requires_grad_(False)  # the file's outputs need no autograd
-    for (
-        attribute,
-        portable,
-    ) in PORTABLE_SAMPLER.items():  # the eager sampler's fast paths stay out of the file
+    # the eager sampler's fast paths stay out of the file
+    for attribute, portable in PORTABLE_SAMPLER.items():
         if hasattr(head, attribute):
             setattr(head, attribute, portable)
     program = SamplerProgram(head, steps, ns is not None).eval()
