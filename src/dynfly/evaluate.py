@@ -6,7 +6,7 @@ The front-end, head and data source are rebuilt from the resolved config stored 
 ``torch_compile`` set the head's sampler fast paths for this evaluation). Results go to ``metrics.json`` in the run
 dir, with the inference settings applied, the effective ``eval`` settings and the device the closed loop ran on.
 
-``eval.*`` defaults to ``conf/eval.yaml``'s (e.g. ``eval.max_steps=200``), not to the settings the checkpoint's
+``eval.*`` defaults to ``conf/rollout/default.yaml``'s (e.g. ``eval.max_steps=200``), not to the settings the checkpoint's
 training run flew its own closed-loop test with; each setting that differs from that run's is logged, so the two
 runs' numbers can be told apart. ``eval.device`` (``auto``: CUDA when available, else the CPU; ``cpu``, ``cuda``,
 ``cuda:N``) is where the policy runs.

@@ -20,6 +20,8 @@ from collections.abc import Callable
 import torch
 from torch import Tensor
 
+from dynfly.motion.precision import autocast_off
+
 
 def static_buffers(example_inputs: tuple[Tensor, ...]) -> tuple[Tensor, ...]:
     """Detached copies of ``example_inputs``, created outside inference mode: an inference tensor (what a copy made
@@ -31,7 +33,7 @@ def static_buffers(example_inputs: tuple[Tensor, ...]) -> tuple[Tensor, ...]:
 def without_autocast(device_type: str) -> contextlib.AbstractContextManager:
     """The context warm-up, capture and replay run in: autocast disabled for ``device_type`` (and no autograd)."""
     stack = contextlib.ExitStack()
-    stack.enter_context(torch.autocast(device_type=device_type, enabled=False))
+    stack.enter_context(autocast_off(device_type))
     stack.enter_context(torch.no_grad())
     return stack
 
