@@ -1,4 +1,5 @@
-"""MotionModule guards: NaN in a batch and NaN loss terms stop training with a message naming step and field."""
+"""MotionModule: NaN in a batch and NaN loss terms stop training with a message naming step and field; the loss
+adds the front-end's terms and cuts the head's gradient into its target; a scheduler's T_max fits its interval."""
 
 from __future__ import annotations
 
@@ -47,17 +48,6 @@ def test_nan_loss_term_names_the_term(module_and_batch, monkeypatch) -> None:
         module.training_step(batch, 0)
 
 
-def test_training_step_returns_the_weighted_sum_with_front_end_terms(module_and_batch) -> None:
-    module, batch = module_and_batch
-    torch.manual_seed(0)
-    terms = module._losses(batch)
-    front = sum(v for k, v in terms.items() if k.startswith("front_end/"))
-    torch.manual_seed(0)
-    intent = module.front_end(batch)
-    head_terms = module.head.loss(intent.detached_target(), batch[schema.WAYPOINTS])
-    assert torch.allclose(terms["loss"], head_terms["loss"] + front)
-
-
 def test_loss_terms_are_logged_on_the_steps_the_logger_writes(module_and_batch, tmp_path) -> None:
     """The per-step loss terms go through ``self.log`` only on the steps the Trainer writes (every
     ``log_every_n_steps``): the written metrics still hold every term at every written step."""
@@ -89,3 +79,72 @@ def test_loss_terms_are_logged_on_the_steps_the_logger_writes(module_and_batch, 
     assert terms and all(row[key] for row in rows for key in terms)
     assert len(calls) == len(rows)  # logged exactly where written
     assert module._logger_writes_this_step()  # without a running Trainer every step logs
+
+
+@pytest.fixture()
+def longfly_module_and_batch(tmp_path):
+    """A module over the LongFly front-end, whose intent loss is a front-end term (the oracle has none)."""
+    with composed(["debug=fast", "front_end=longfly"], output_dir=tmp_path) as cfg:
+        module = build_module(cfg)
+    return module, _batch(module, tmp_path)
+
+
+def test_front_end_terms_enter_the_loss_and_detach_target_cuts_the_head_gradient(
+    longfly_module_and_batch,
+) -> None:
+    module, batch = longfly_module_and_batch
+    torch.manual_seed(0)
+    terms = module._losses(batch)
+    assert float(terms["front_end/intent"].detach()) > 0
+    torch.manual_seed(0)
+    intent = module.front_end(batch)
+    head = module.head.loss(intent.detached_target(), batch[schema.WAYPOINTS])["loss"]
+    torch.testing.assert_close(terms["loss"], head + terms["front_end/intent"])
+
+    def head_gradient_reaches_the_target_head(detach: bool) -> bool:
+        module.zero_grad(set_to_none=True)
+        module.detach_target = detach
+        torch.manual_seed(0)
+        terms = module._losses(batch)
+        (terms["loss"] - terms["front_end/intent"]).backward()
+        grads = [p.grad for p in module.front_end.target_head.parameters()]
+        return any(g is not None and bool(g.abs().sum() > 0) for g in grads)
+
+    assert not head_gradient_reaches_the_target_head(detach=True)
+    assert head_gradient_reaches_the_target_head(detach=False)
+
+
+@pytest.mark.parametrize(("interval", "expected"), [("step", 30), ("epoch", 3)])
+def test_cosine_t_max_is_the_number_of_scheduler_steps(interval, expected) -> None:
+    """``T_max=None`` is filled with how often the scheduler steps: every optimizer step or once per epoch."""
+    import functools
+    from types import SimpleNamespace
+
+    from dynfly.front_ends.precomputed import PrecomputedFrontEnd
+    from dynfly.heads import MLPHead
+    from dynfly.module import MotionModule
+
+    module = MotionModule(
+        PrecomputedFrontEnd(8),
+        MLPHead(8, 7, hidden_dim=8),
+        optimizer=functools.partial(torch.optim.SGD, lr=1.0),
+        scheduler=functools.partial(torch.optim.lr_scheduler.CosineAnnealingLR, T_max=None),
+        scheduler_interval=interval,
+    )
+    module._trainer = SimpleNamespace(max_epochs=3, estimated_stepping_batches=30)
+    config = module.configure_optimizers()
+    assert config["lr_scheduler"]["scheduler"].T_max == expected
+    if interval == "epoch":
+        module._trainer = SimpleNamespace(max_epochs=-1, estimated_stepping_batches=30)
+        with pytest.raises(
+            ValueError, match=r"scheduler\.interval=epoch needs trainer\.max_epochs >= 1, got -1"
+        ):
+            module.configure_optimizers()
+
+
+def test_nan_in_a_one_dimensional_field_is_named(module_and_batch) -> None:
+    module, batch = module_and_batch
+    batch["weight"] = torch.ones(batch[schema.TARGET].shape[0])
+    batch["weight"][2] = float("nan")
+    with pytest.raises(NonFiniteError, match=r"'weight'.*sample 2"):
+        module.training_step(batch, 0)

@@ -13,7 +13,7 @@ import torch
 from torch import Tensor
 
 from dynfly.data import schema
-from dynfly.errors import NonFiniteError
+from dynfly.errors import ConfigError, NonFiniteError
 from dynfly.front_ends.base import FrontEnd
 from dynfly.heads.base import TrajectoryHead
 from dynfly.metrics.open_loop import OpenLoopError
@@ -25,9 +25,10 @@ class MotionModule(pl.LightningModule):
     """front_end (observations -> Intent) + head (Intent -> waypoints), optimised with ``optimizer``.
 
     optimizer: a partial ``torch.optim`` constructor taking the parameters; scheduler: an optional partial
-    ``lr_scheduler`` constructor (``T_max=None`` is filled with the run's total steps), stepped every ``step`` or
-    ``epoch`` (``scheduler_interval``). ``detach_target``: the head is conditioned on the front-end's target without
-    gradients flowing back into the front-end. ``config``: the resolved run config, stored in every checkpoint.
+    ``lr_scheduler`` constructor, stepped every ``step`` or ``epoch`` (``scheduler_interval``); its ``T_max=None``
+    is filled with the number of times it steps in the run (the total optimizer steps, or ``trainer.max_epochs``).
+    ``detach_target``: the head is conditioned on the front-end's target without gradients flowing back into the
+    front-end. ``config``: the resolved run config, stored in every checkpoint.
     """
 
     def __init__(
@@ -64,7 +65,8 @@ class MotionModule(pl.LightningModule):
     def _check_batch(self, batch: dict[str, Tensor]) -> None:
         for key, value in batch.items():
             if torch.is_tensor(value) and value.is_floating_point() and not torch.isfinite(value).all():
-                bad = (~torch.isfinite(value)).flatten(1).any(1).nonzero().flatten()
+                flags = torch.atleast_1d(~torch.isfinite(value))
+                bad = flags.reshape(len(flags), -1).any(1).nonzero().flatten()
                 i = int(bad[0])
                 where = ""
                 if schema.EPISODE in batch and schema.FRAME in batch:
@@ -140,12 +142,24 @@ class MotionModule(pl.LightningModule):
         kwargs = {}
         keywords = getattr(self.scheduler_factory, "keywords", {})
         if "T_max" in keywords and keywords["T_max"] is None:
-            kwargs["T_max"] = max(1, int(self.trainer.estimated_stepping_batches))
+            kwargs["T_max"] = self._scheduler_steps()
         scheduler = self.scheduler_factory(optimizer, **kwargs)
         return {
             "optimizer": optimizer,
             "lr_scheduler": {"scheduler": scheduler, "interval": self.scheduler_interval},
         }
+
+    def _scheduler_steps(self) -> int:
+        """How often the scheduler steps in this run: every optimizer step, or once per epoch."""
+        if self.scheduler_interval == "epoch":
+            epochs = self.trainer.max_epochs
+            if epochs is None or epochs < 1:
+                raise ConfigError(
+                    f"scheduler.T_max=null with scheduler.interval=epoch needs trainer.max_epochs >= 1, got "
+                    f"{epochs!r}: set trainer.max_epochs or scheduler.T_max"
+                )
+            return int(epochs)
+        return max(1, int(self.trainer.estimated_stepping_batches))
 
     def on_save_checkpoint(self, checkpoint: dict[str, Any]) -> None:
         checkpoint["dynfly_config"] = self.config
