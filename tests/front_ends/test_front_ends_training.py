@@ -115,3 +115,30 @@ def test_bad_instruction_ids_name_the_setting(batch):
     b[schema.INSTRUCTION][0, 0] = 5000
     with pytest.raises(ValueError, match=r"front_end\.vocab=1024"):
         LongFlyFrontEnd(**SMALL)(b)
+
+
+def test_too_long_instruction_names_the_encoder_limit_not_a_missing_setting(batch):
+    """With instruction_layers > 0 the encoder has 64 learned word positions; the error says so (there is no
+    ``front_end.max_words`` setting to change) and points at the tokenizer's length."""
+    b = dict(batch)
+    b[schema.INSTRUCTION] = torch.ones(batch[schema.INSTRUCTION].shape[0], 70, dtype=torch.long)
+    with pytest.raises(ValueError, match=r"have 70 word ids, more than its 64 learned positions") as info:
+        LongFlyFrontEnd(**SMALL, instruction_layers=1)(b)
+    assert "max_words=" not in str(info.value) and "instruction_length" in str(info.value)
+
+
+def test_waypoint_history_steps_carry_the_displacement_to_the_next_step():
+    """Each past step is encoded with its position and its displacement to the next step; the current pose (the
+    origin) follows the last one, and missing (masked, oldest) steps contribute zeros."""
+    from dynfly.front_ends.encoders import WaypointHistoryEncoder
+
+    encoder = WaypointHistoryEncoder(dim=8, history=3, heads=2, scale=10.0)
+    seen = []
+    encoder.step.register_forward_hook(lambda module, args, out: seen.append(args[0]))
+    history = torch.tensor([[[0.0, 0.0, 0.0], [-20.0, 10.0, 0.0], [-10.0, 0.0, 0.0]]])
+    mask = torch.tensor([[False, True, True]])
+    encoder(history, mask)
+    pos, disp, m = seen[0][0, :, :3], seen[0][0, :, 3:6], seen[0][0, :, 6]
+    torch.testing.assert_close(pos, torch.tensor([[0.0, 0.0, 0.0], [-2.0, 1.0, 0.0], [-1.0, 0.0, 0.0]]))
+    torch.testing.assert_close(disp, torch.tensor([[0.0, 0.0, 0.0], [1.0, -1.0, 0.0], [1.0, 0.0, 0.0]]))
+    torch.testing.assert_close(m, torch.tensor([0.0, 1.0, 1.0]))

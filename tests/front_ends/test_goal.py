@@ -65,7 +65,8 @@ def test_features_after_moving_and_turning_by_hand():
     torch.testing.assert_close(
         a[4:6], torch.tensor([-r, r]), atol=1e-6, rtol=0
     )  # 45 deg left of the nose now
-    along, cross = 50 * r / 100, -50 * r / 100  # on the ray's left side
+    # on the ray's right side: the cross-track position is positive to the ray's left
+    along, cross = 50 * r / 100, -50 * r / 100
     torch.testing.assert_close(a[6:8], torch.tensor([along, cross]), atol=1e-6, rtol=0)
     for j, d in enumerate(DISTANCES):
         gx, gy = d * r, d * r - 50.0

@@ -163,6 +163,13 @@ def test_horizon_mismatch_is_named() -> None:
 def test_check_leaves_rng_buffers_and_mode_as_they_were() -> None:
     head = MLPHead(context_dim=8, horizon=7, hidden_dim=16)
     head.register_buffer("stat", torch.zeros(3))
+    loss = head.loss
+
+    def loss_that_updates_a_buffer(intent, expert):  # like a BatchNorm's running statistics in training mode
+        head.stat.add_(1.0)
+        return loss(intent, expert)
+
+    head.loss = loss_that_updates_a_buffer
     head.eval()
     torch.manual_seed(123)
     state = torch.random.get_rng_state()

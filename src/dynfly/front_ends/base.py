@@ -9,7 +9,6 @@ from __future__ import annotations
 import torch
 from torch import Tensor, nn
 
-from dynfly.data import schema
 from dynfly.types import Intent
 
 
@@ -58,8 +57,3 @@ def intent_loss(pred: Tensor, expert: Tensor, kind: str = "traveluav", eps: floa
     dist_pred, dist_exp = pred.norm(dim=-1), expert.norm(dim=-1)
     cos = (pred * expert).sum(-1) / (dist_pred * dist_exp + eps)
     return (dist_pred - dist_exp).abs().mean() + (1.0 - cos).mean()
-
-
-def batch_size(batch: dict[str, Tensor]) -> int:
-    """B of a batch (from its expert target, present in every batch)."""
-    return batch[schema.TARGET].shape[0]

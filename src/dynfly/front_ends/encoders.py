@@ -143,7 +143,11 @@ class InstructionEncoder(nn.Module):
         x = self.embed(ids)
         if self.layers > 0:
             if ids.shape[1] > self.max_words:
-                raise ValueError(f"front_end.max_words={self.max_words}: instruction has {ids.shape[1]} ids")
+                raise ValueError(
+                    f"front_end instruction encoder: the batch's instructions have {ids.shape[1]} word ids, more "
+                    f"than its {self.max_words} learned positions (instruction_layers > 0): tokenize instructions "
+                    f"to at most {self.max_words} words (the data source's instruction_length)"
+                )
             # an all-padding row attends to its first (zero) token instead of nothing
             first = torch.zeros_like(padding)
             first[:, 0] = True
@@ -242,8 +246,9 @@ class WaypointHistoryEncoder(nn.Module):
     """Spatio-temporal encoding of the past waypoints.
 
     history ``[B, K, 3]`` body frame (metres, oldest first) + mask ``[B, K]`` -> ``[B, dim]``. Each step is
-    described by its position and its displacement from the previous step, plus a step-age embedding; one
-    transformer layer runs over ``[summary token, steps]`` with missing steps masked; the summary token is returned.
+    described by its position and its displacement to the next step (the current pose, the origin, after the
+    last one), plus a step-age embedding; one transformer layer runs over ``[summary token, steps]`` with missing
+    steps masked; the summary token is returned.
     """
 
     def __init__(self, dim: int, history: int = 4, heads: int = 4, scale: float = 10.0) -> None:

@@ -72,8 +72,9 @@ def goal_features(odometry: Tensor, numbers: Tensor, mask: Tensor, scale: float,
     the yaw change, and the start point in the current heading frame (``-Rz(dyaw)^T p_xy / scale``).
     Per number ``a`` (zero where masked): its mask, ``a / 180``, ``sin, cos(a)`` (bearing in the start frame),
     ``sin, cos(a - dyaw)`` (the same direction seen from the current heading), the along- and cross-track position
-    on that start ray (``/ scale``), and ``sin, cos`` of the bearing from the current pose to the point at each
-    distance of :data:`DISTANCES` along the ray (the displacement-corrected bearing for that goal distance).
+    on that start ray (``/ scale``; cross-track positive to the ray's left), and ``sin, cos`` of the bearing from
+    the current pose to the point at each distance of :data:`DISTANCES` along the ray (the displacement-corrected
+    bearing for that goal distance).
     Stated goal (:func:`stated_goal`, zero where not valid): valid, ``d / scale``, its body-frame ``xy / scale``, the
     distance left ``r / scale``, ``sin, cos`` of its bearing, ``exp(-r / NEAR_SCALE)`` and the fraction flown
     ``1 - r / d`` (clamped to ``[-1, 1]``).
