@@ -299,3 +299,81 @@ def test_an_evaluate_sweep_names_the_data_its_checkpoints_report(tmp_path: Path)
     assert _dataset_name(bare, None, [job("embedded"), job("openuav")]) == "unknown data"
     chosen = OmegaConf.create({"hydra": {"runtime": {"choices": {"data": "features"}}}})
     assert _dataset_name(chosen, None, [job("embedded")]) == "features"
+
+
+def _edit_table(sweep: Path, edit) -> None:
+    multirun = OmegaConf.to_container(OmegaConf.load(sweep / "multirun.yaml"))
+    edit(multirun["dynfly_table"])
+    OmegaConf.save(OmegaConf.create(multirun), sweep / "multirun.yaml")
+
+
+@pytest.mark.parametrize(
+    ("edit", "message"),
+    [
+        (lambda t: t.update(tabels=t.pop("tables")), r"dynfly_table: unknown keys \['tabels'\]"),
+        (
+            lambda t: t.update(figure={"x": "+experiment", "splits": ["test_seen"]}),
+            r"dynfly_table\.figure: unknown keys \['splits'\]",
+        ),
+        (lambda t: t.update(figure={"split": "test_seen"}), r"dynfly_table\.figure: key 'x' .* is missing"),
+        (
+            lambda t: t["tables"][0].update(difficulties=["Full"]),
+            r"dynfly_table\.tables\[0\]\.difficulties: unknown difficulties \['Full'\]",
+        ),
+        (
+            lambda t: t["tables"][0].update(improvement={"of": "Variant A", "ovr": "Variant B"}),
+            r"dynfly_table\.tables\[0\]\.improvement: unknown keys \['ovr'\]",
+        ),
+    ],
+)
+def test_a_misspelt_table_block_is_an_error(tmp_path: Path, edit, message: str) -> None:
+    """A typo in the sweep file's table block must not fall back to a default or an empty table unnoticed."""
+    sweep = write_sweep(tmp_path)
+    _edit_table(sweep, edit)
+    with pytest.raises(ValueError, match=message):
+        aggregate(sweep, figure=False)
+
+
+def test_a_metrics_file_that_is_not_an_object_is_a_failed_job(tmp_path: Path) -> None:
+    sweep = write_sweep(tmp_path)
+    (sweep / "0" / "metrics.json").write_text("[1, 2]")
+    result = aggregate(sweep, figure=False)
+    failed = {j.overrides: j.status for j in result.status.failed}
+    assert (
+        failed[("+experiment=a", "seed=0", "debug=fast")] == "metrics.json holds a JSON list, not an object"
+    )
+    assert cell(result, "fake", "Variant A", ("test_unseen", "full", "SR")).n == 1
+
+
+@pytest.mark.parametrize("value", ["n/a", True])
+def test_a_value_that_is_not_a_number_names_the_file_and_field(tmp_path: Path, value) -> None:
+    sweep = write_sweep(tmp_path)
+    path = sweep / "0" / "metrics.json"
+    result = json.loads(path.read_text())
+    result["closed_loop"]["test_unseen"]["full"]["SR"] = value
+    path.write_text(json.dumps(result))
+    with pytest.raises(
+        ValueError, match=rf"0/metrics\.json: closed_loop\.test_unseen\.full\.SR = {value!r} is not"
+    ):
+        aggregate(sweep, figure=False)
+
+
+def test_the_figure_refuses_two_rows_at_one_x(tmp_path: Path) -> None:
+    """Another axis swept beside the figure's x gives two rows per x: drawing one of them silently is wrong."""
+    from dynfly.aggregate.jobs import Job
+    from dynfly.aggregate.tables import Group, render_figure
+
+    def group(label: str, *overrides: str, sr: float = 50.0) -> Group:
+        result = {"closed_loop": {"test_unseen": {"full": {"SR": sr}}}}
+        return Group(label, overrides, [Job(tmp_path, overrides, result, "ok")])
+
+    spec = {"x": "head.n_ctrl", "metrics": ["SR"]}
+    two = [group("a", "head.n_ctrl=2", "head.steps=5"), group("b", "head.n_ctrl=2", "head.steps=10", sr=10.0)]
+    with pytest.raises(ValueError, match=r"rows 'a' and 'b' both have head\.n_ctrl=2; .* --no-figure"):
+        render_figure(spec, two, tmp_path, "two")
+    with pytest.raises(ValueError, match=r"row 'c' has head\.n_ctrl='many', not a number"):
+        render_figure(spec, [group("c", "head.n_ctrl=many")], tmp_path, "bad")
+    assert [p.suffix for p in render_figure(spec, [two[0], group("d", "head.n_ctrl=4")], tmp_path, "ok")] == [
+        ".png",
+        ".pdf",
+    ]

@@ -117,3 +117,22 @@ def test_the_module_exits_1_on_a_missing_folder(tmp_path: Path) -> None:
     assert (
         done.stderr.strip() == f"python -m dynfly.aggregate: error: {tmp_path / 'absent'}: no such directory"
     )
+
+
+def test_a_misspelt_table_block_is_one_line_and_status_1(
+    tmp_path: Path, capsys: pytest.CaptureFixture, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    sweep = write_sweep(tmp_path, {0: "ok", 1: "ok", 2: "ok"})
+    multirun = OmegaConf.load(sweep / "multirun.yaml")
+    multirun.dynfly_table = {"name": "seeds", "tabels": [{"splits": ["test_unseen"]}]}
+    OmegaConf.save(multirun, sweep / "multirun.yaml")
+    monkeypatch.delenv("HYDRA_FULL_ERROR", raising=False)
+    assert main([str(sweep), "--no-figure"]) == 1
+    captured = capsys.readouterr()
+    assert captured.err.strip().splitlines() == [
+        "python -m dynfly.aggregate: error: dynfly_table: unknown keys ['tabels']; "
+        "known: ['dataset', 'figure', 'name', 'rows', 'tables']"
+    ]
+    monkeypatch.setenv("HYDRA_FULL_ERROR", "1")
+    with pytest.raises(ValueError, match="tabels"):
+        main([str(sweep), "--no-figure"])

@@ -10,9 +10,30 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from dynfly.aggregate.run import Aggregate, aggregate, print_aggregate
+from dynfly.cli_errors import full_error, user_errors
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    """Exit status 0, or 1 with one line on stderr for a bad sweep folder or table block (a traceback with
+    ``HYDRA_FULL_ERROR=1``)."""
+    parser = _parser()
+    args = parser.parse_args(argv)
+    if args.run and not args.rerun_missing:
+        parser.error("--run needs --rerun-missing")
+    problem = _not_a_sweep(args.sweep_dir)
+    if problem:
+        print(f"{parser.prog}: error: {problem}", file=sys.stderr)
+        return 1
+    try:
+        return _aggregate_and_report(args)
+    except user_errors() as exc:
+        if full_error():
+            raise
+        print(f"{parser.prog}: error: {exc}", file=sys.stderr)
+        return 1
+
+
+def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="python -m dynfly.aggregate", description=__doc__.split("\n")[0])
     parser.add_argument("sweep_dir", type=Path, help="folder of a Hydra multirun (holds multirun.yaml)")
     parser.add_argument("--out", type=Path, default=None, help="output folder (default SWEEP_DIR/tables)")
@@ -26,13 +47,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument(
         "--entry", default="dynfly.train", help="module the rerun commands run (python -m ENTRY)"
     )
-    args = parser.parse_args(argv)
-    if args.run and not args.rerun_missing:
-        parser.error("--run needs --rerun-missing")
-    problem = _not_a_sweep(args.sweep_dir)
-    if problem:
-        print(f"{parser.prog}: error: {problem}", file=sys.stderr)
-        return 1
+    return parser
+
+
+def _aggregate_and_report(args: argparse.Namespace) -> int:
     result = aggregate(args.sweep_dir, args.out, figure=not args.no_figure, entry=args.entry)
     if not args.rerun_missing:
         print_aggregate(result)

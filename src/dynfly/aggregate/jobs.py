@@ -9,7 +9,7 @@ from pathlib import Path
 
 from omegaconf import OmegaConf
 
-from dynfly.aggregate.overrides import SEED_KEY, Overrides, canonical, split_override
+from dynfly.aggregate.overrides import Overrides, canonical
 
 METRICS_FILE = "metrics.json"
 #: how Hydra's job log spells an error record (``[time][logger][ERROR] - message``)
@@ -29,14 +29,6 @@ class Job:
     def ok(self) -> bool:
         return self.status == "ok"
 
-    @property
-    def seed(self) -> str | None:
-        for o in self.overrides:
-            key, value = split_override(o)
-            if key == SEED_KEY:
-                return value
-        return None
-
 
 def load_job(path: Path) -> Job:
     """Read ``path/.hydra/overrides.yaml`` and ``path/metrics.json``."""
@@ -49,6 +41,10 @@ def load_job(path: Path) -> Job:
         result = json.loads(metrics_path.read_text())
     except json.JSONDecodeError as error:
         return Job(path, overrides, None, f"unreadable {METRICS_FILE}: {error}")
+    if not isinstance(result, dict):
+        return Job(
+            path, overrides, None, f"{METRICS_FILE} holds a JSON {type(result).__name__}, not an object"
+        )
     status = result.get("status", "ok")
     if status != "ok":
         return Job(path, overrides, result, f"status {status!r}")

@@ -10,8 +10,9 @@ from pathlib import Path
 
 from omegaconf import DictConfig, OmegaConf
 
-from dynfly.aggregate.jobs import Job, SweepStatus
+from dynfly.aggregate.jobs import METRICS_FILE, Job, SweepStatus
 from dynfly.aggregate.overrides import Overrides, same_value, split_override, value_string, without_seed
+from dynfly.errors import ConfigError
 from dynfly.metrics.names import DIFFICULTIES, NAVIGATION_METRICS, REPORT_SPLITS
 from dynfly.metrics.tables import Block, Cell, ResultTable, Row
 from dynfly.paper_tables import PUBLISHED_SOURCE, paper_table
@@ -34,7 +35,7 @@ def _row_specs(spec: DictConfig | dict | None) -> list[tuple[str, list[tuple[str
         OmegaConf.to_container(spec).items() if isinstance(spec, DictConfig) else spec.items()
     ):
         if not isinstance(selector, dict) or not selector:
-            raise ValueError(f"dynfly_table.rows.{label} must map override keys to values, got {selector!r}")
+            raise ConfigError(f"dynfly_table.rows.{label} must map override keys to values, got {selector!r}")
         rows.append((str(label), [(str(k).lstrip("+~"), value_string(v)) for k, v in selector.items()]))
     return rows
 
@@ -86,6 +87,10 @@ def _value(job: Job, split: str, level: str, metric: str) -> float | None:
         return None
     if value is None:
         return None
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ConfigError(
+            f"{job.path / METRICS_FILE}: closed_loop.{split}.{level}.{metric} = {value!r} is not a number"
+        )
     value = float(value)
     return None if math.isnan(value) else value
 
@@ -100,9 +105,41 @@ def measured_cell(jobs: Sequence[Job], column: tuple[str, str, str]) -> tuple[Ce
     return Cell(mean=mean, std=std, n=n), values
 
 
+#: the keys a sweep file's ``dynfly_table`` block, its figure and a table's improvement row may hold
+TABLE_KEYS = frozenset({"name", "dataset", "rows", "tables", "figure"})
+TABLE_SPEC_KEYS = frozenset({"key", "title", "paper", "splits", "difficulties", "metrics", "improvement"})
+FIGURE_KEYS = frozenset({"x", "title", "split", "difficulty", "metrics"})
+IMPROVEMENT_KEYS = frozenset({"label", "of", "over"})
+
+
+def _check_keys(where: str, block: object, known: frozenset[str]) -> None:
+    if not isinstance(block, dict):
+        raise ConfigError(f"{where} must be a mapping, got {block!r}")
+    unknown = set(block) - known
+    if unknown:
+        raise ConfigError(f"{where}: unknown keys {sorted(unknown)}; known: {sorted(known)}")
+
+
+def _check_difficulties(where: str, levels: Sequence[str]) -> None:
+    unknown = [d for d in levels if d not in DIFFICULTIES]
+    if unknown:
+        raise ConfigError(f"{where}: unknown difficulties {unknown}; known: {list(DIFFICULTIES)}")
+
+
 def table_specs(config: DictConfig | None, jobs: Sequence[Job]) -> list[dict]:
+    """The tables of a ``dynfly_table`` block with their defaults filled in; a misspelt key or difficulty anywhere
+    in the block (its figure included) is an error rather than a silently default or empty table."""
     table_cfg = OmegaConf.to_container(config, resolve=False) if config is not None else {}
+    _check_keys("dynfly_table", table_cfg, TABLE_KEYS)
+    figure = table_cfg.get("figure")
+    if figure:
+        _check_keys("dynfly_table.figure", figure, FIGURE_KEYS)
+        if "x" not in figure:
+            raise ConfigError("dynfly_table.figure: key 'x' (the swept override on the x axis) is missing")
+        _check_difficulties("dynfly_table.figure.difficulty", [figure.get("difficulty", "full")])
     specs = table_cfg.get("tables") or [{}]
+    if not isinstance(specs, list):
+        raise ConfigError(f"dynfly_table.tables must be a list of tables, got {specs!r}")
     name = table_cfg.get("name") or "results"
     found = {s for j in jobs if j.ok for s in j.result["closed_loop"]}  # type: ignore[index]
     present = [s for s in REPORT_SPLITS if s in found] + sorted(found - set(REPORT_SPLITS))
@@ -110,9 +147,11 @@ def table_specs(config: DictConfig | None, jobs: Sequence[Job]) -> list[dict]:
         present = list(REPORT_SPLITS)
     out = []
     for i, spec in enumerate(specs):
-        unknown = set(spec) - {"key", "title", "paper", "splits", "difficulties", "metrics", "improvement"}
-        if unknown:
-            raise ValueError(f"dynfly_table.tables[{i}]: unknown keys {sorted(unknown)}")
+        _check_keys(f"dynfly_table.tables[{i}]", spec, TABLE_SPEC_KEYS)
+        if spec.get("difficulties"):
+            _check_difficulties(f"dynfly_table.tables[{i}].difficulties", spec["difficulties"])
+        if spec.get("improvement"):
+            _check_keys(f"dynfly_table.tables[{i}].improvement", spec["improvement"], IMPROVEMENT_KEYS)
         key = spec.get("key") or (name if len(specs) == 1 else f"{name}_{i}")
         out.append(
             {
@@ -156,7 +195,7 @@ def _improvement_row(block: Block, spec: dict, columns: list) -> Row:
     rows = {r.label: r for r in block.rows}
     of, over = spec.get("of"), spec.get("over")
     if of not in rows or over not in rows:
-        raise ValueError(
+        raise ConfigError(
             f"dynfly_table improvement: rows {of!r} and {over!r} must both exist; rows: {list(rows)}"
         )
     cells = {}
@@ -172,13 +211,29 @@ def render_figure(spec: dict, groups: Sequence[Group], out_dir: Path, name: str)
 
     x_key = str(spec["x"]).lstrip("+~")
     split, level = spec.get("split", "test_unseen"), spec.get("difficulty", "full")
+    at: dict[float, Group] = {}  # one row per x: two rows at one x (another axis swept) cannot be one point
+    for group in groups:
+        value = next((v for k, v in map(split_override, group.overrides) if k == x_key), None)
+        if value is None:
+            continue
+        try:
+            x = float(value)
+        except ValueError:
+            raise ConfigError(
+                f"dynfly_table.figure.x={x_key}: row {group.label!r} has {x_key}={value!r}, not a number"
+            ) from None
+        if x in at:
+            raise ConfigError(
+                f"dynfly_table.figure.x={x_key}: rows {at[x].label!r} and {group.label!r} both have "
+                f"{x_key}={value}; the figure needs one row per value (aggregate with --no-figure)"
+            )
+        at[x] = group
     points: dict[str, dict[float, list[float]]] = {}
     for metric in spec.get("metrics") or NAVIGATION_METRICS:
         points[metric] = {}
-        for group in groups:
-            x = next((float(v) for k, v in map(split_override, group.overrides) if k == x_key), None)
+        for x, group in at.items():
             values = measured_cell(group.jobs, (split, level, metric))[1]
-            if x is not None and values:
+            if values:
                 points[metric][x] = values
     if not any(points.values()):
         log.warning("figure %s: no finished job has %s/%s values for %s", name, split, level, x_key)
