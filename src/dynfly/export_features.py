@@ -49,12 +49,14 @@ def export_features(
             log.warning("export_features: split %s of source %s has no samples; skipped", split, source.name)
             continue
         episodes = getattr(ds, "episodes", None) or source.episodes(split)
-        ids = [e.episode_id for e in episodes]
+        # a features dataset names its episodes itself; a source without any names them by index, as far as seen
+        ids = [e.episode_id for e in episodes] or list(getattr(ds, "episode_ids", []))
+        by_index = not ids
         for batch in DataLoader(ds, batch_size=batch_size, shuffle=False):
             intent = front_end(batch)
             n = batch[schema.TARGET].shape[0]
-            if not ids:  # a source without episode records: name episodes by index
-                ids = [str(i) for i in range(int(batch[schema.EPISODE].max()) + 1)]
+            if by_index:
+                ids += [str(i) for i in range(len(ids), int(batch[schema.EPISODE].max()) + 1)]
             writer.add(
                 split,
                 {

@@ -96,3 +96,68 @@ def test_export_train_evaluate_round_trip(tmp_path):
             opt.step()
     after = open_loop_error()
     assert after < 0.3 * before, (before, after)
+
+
+class _NoEpisodeSource:
+    """A source whose dataset has no episode records: six samples of episodes 0, 0, 1, 1, 2, 2."""
+
+    name = "no-episodes"
+
+    def dataset(self, split, horizon, history, fraction=1.0):
+        return [
+            {
+                schema.WAYPOINTS: torch.full((horizon, 3), float(i)),
+                schema.TARGET: torch.full((3,), float(i)),
+                schema.EPISODE: torch.tensor(i // 2),
+                schema.FRAME: torch.tensor(i % 2),
+            }
+            for i in range(6)
+        ]
+
+    def episodes(self, split):
+        return []
+
+
+class _TargetFrontEnd(torch.nn.Module):
+    """Context = the batch's target twice, target = the batch's target (its ``pred_target`` where it has one)."""
+
+    def forward(self, batch):
+        from dynfly.types import Intent
+
+        target = batch.get(schema.PRED_TARGET, batch[schema.TARGET])
+        return Intent(target.repeat(1, 2), target)
+
+
+def test_export_names_episodes_by_index_across_batches(tmp_path):
+    """Without episode records, a later batch's higher episode index gets its own name (not an IndexError)."""
+    from dynfly.export_features import export_features
+
+    out = export_features(
+        _TargetFrontEnd(), _NoEpisodeSource(), tmp_path / "f", ["train"], 7, 4, batch_size=2
+    )
+    ds = FeaturesSource(out).dataset("train", 7, 4)
+    assert ds.episode_ids == ["0", "1", "2"]
+    assert ds.tensors[schema.EPISODE].tolist() == [0, 0, 1, 1, 2, 2]
+
+
+def test_export_of_features_keeps_their_episode_ids(tmp_path):
+    """Re-exporting a features folder keeps its episode names (the ids data.fraction ranks), not indexes."""
+    from dynfly.data.features import FeaturesWriter
+    from dynfly.export_features import export_features
+
+    writer = FeaturesWriter(tmp_path / "a", horizon=7)
+    wp = torch.randn(4, 7, 3)
+    batch = {
+        schema.CONTEXT: torch.randn(4, 6),
+        schema.PRED_TARGET: torch.randn(4, 3),
+        schema.WAYPOINTS: wp,
+        schema.TARGET: wp[:, 4],
+        schema.EPISODE: torch.tensor([0, 1, 1, 2]),
+        schema.FRAME: torch.arange(4),
+    }
+    writer.add("train", batch, ["ep/x", "ep/y", "ep/z"])
+    first = FeaturesSource(writer.close())
+    out = export_features(_TargetFrontEnd(), first, tmp_path / "b", ["train"], 7, 4, batch_size=3)
+    again = FeaturesSource(out).dataset("train", 7, 4)
+    assert again.episode_ids == ["ep/x", "ep/y", "ep/z"]
+    assert again.tensors[schema.EPISODE].tolist() == [0, 1, 1, 2]

@@ -54,10 +54,20 @@ def test_round_trip_values_and_episode_ids(features):
 
 
 def test_fraction_keeps_whole_episodes(features):
+    from collections import Counter
+
+    from dynfly.data.source import keep_fraction
+
     src = FeaturesSource(features[0])
-    half = src.dataset("train", 7, 4, fraction=0.5)
-    kept = {half.episode_ids[int(half[i][schema.EPISODE])] for i in range(len(half))}
-    assert len(kept) == 2 and len(half) in (3, 4, 5)
+    full, half = src.dataset("train", 7, 4), src.dataset("train", 7, 4, fraction=0.5)
+
+    def samples_per_episode(ds) -> Counter:
+        return Counter(ds.episode_ids[int(ds[i][schema.EPISODE])] for i in range(len(ds)))
+
+    kept, every = samples_per_episode(half), samples_per_episode(full)
+    # the episodes every other source keeps at this fraction, each with all of its samples
+    assert set(kept) == keep_fraction(full.episode_ids, 0.5) and len(kept) == 2
+    assert all(kept[e] == every[e] for e in kept)
     with pytest.raises(ValueError, match=r"data\.fraction"):
         src.dataset("train", 7, 4, fraction=1.5)
 
@@ -79,3 +89,35 @@ def test_errors_name_the_file_and_setting(features, tmp_path):
         match=r"train-00000\.safetensors: tensor 'context' has shape \(3, 4, 8\), expected \(3, 4, 9\)",
     ):
         FeaturesSource(path).dataset("train", 7, 4)
+
+
+def test_writer_rejects_episode_indexes_outside_the_ids(tmp_path):
+    """A negative index would silently name the last episode (Python indexing), a large one fail obscurely."""
+    writer = FeaturesWriter(tmp_path / "f", horizon=7)
+    for episode in ([0, -1], [0, 2]):
+        with pytest.raises(
+            ValueError, match=r"split 'train': 'episode' holds indexes .* outside its 2 episode_ids"
+        ):
+            writer.add("train", _batch(2, episode), ["ep/a", "ep/b"])
+
+
+@pytest.mark.parametrize(
+    ("field", "value", "message"),
+    [
+        (
+            "context_shape",
+            None,
+            r"field 'context_shape' must be \[D\] or \[M, D\], got None \(no sample was exported\)",
+        ),
+        ("context_shape", [4, "8"], r"field 'context_shape' must be \[D\] or \[M, D\], got \[4, '8'\]"),
+        ("horizon", "seven", r"field 'horizon' must be a positive integer, got 'seven'"),
+        ("splits", {"train": "train-00000.safetensors"}, r"field 'splits' must map split names to lists"),
+    ],
+)
+def test_a_malformed_manifest_names_the_file_and_field(features, field, value, message):
+    path = features[0]
+    manifest = json.loads((path / "manifest.json").read_text())
+    manifest[field] = value
+    (path / "manifest.json").write_text(json.dumps(manifest))
+    with pytest.raises(ValueError, match=r"manifest\.json: " + message):
+        FeaturesSource(path)

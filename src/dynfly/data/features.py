@@ -92,7 +92,13 @@ class FeaturesWriter:
             raise ValueError(
                 f"features: context shape {shape} differs from the first batch's {self.context_shape}"
             )
-        names = [episode_ids[int(i)] for i in batch[schema.EPISODE]]
+        episode = batch[schema.EPISODE]
+        if len(episode) and (int(episode.min()) < 0 or int(episode.max()) >= len(episode_ids)):
+            raise ValueError(
+                f"features: split {split!r}: 'episode' holds indexes {int(episode.min())}..{int(episode.max())}, "
+                f"outside its {len(episode_ids)} episode_ids"
+            )
+        names = [episode_ids[int(i)] for i in episode]
         ids = self._ids.setdefault(split, [])
         lookup = {e: i for i, e in enumerate(ids)}
         for name in names:
@@ -156,6 +162,7 @@ class FeaturesSource:
         for key in ("horizon", "context_shape", "splits"):
             if key not in manifest:
                 raise ValueError(f"{manifest_path}: field {key!r} missing")
+        _check_manifest(manifest_path, manifest)
         self.manifest = manifest
         self.horizon = int(manifest["horizon"])
         self.context_shape = tuple(int(s) for s in manifest["context_shape"])
@@ -240,3 +247,24 @@ class FeaturesSource:
 
     def world(self) -> None:
         return None
+
+
+def _positive_int(value: object) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool) and value >= 1
+
+
+def _check_manifest(path: Path, manifest: dict) -> None:
+    """The manifest's ``horizon``, ``context_shape`` and ``splits`` have the format's types, or a clear error."""
+    horizon, shape, splits = manifest["horizon"], manifest["context_shape"], manifest["splits"]
+    if not _positive_int(horizon):
+        raise ValueError(f"{path}: field 'horizon' must be a positive integer, got {horizon!r}")
+    if not (isinstance(shape, list) and len(shape) in (1, 2) and all(_positive_int(s) for s in shape)):
+        empty = " (no sample was exported)" if shape is None else ""
+        raise ValueError(f"{path}: field 'context_shape' must be [D] or [M, D], got {shape!r}{empty}")
+    if not (
+        isinstance(splits, dict)
+        and all(isinstance(v, list) and all(isinstance(n, str) for n in v) for v in splits.values())
+    ):
+        raise ValueError(
+            f"{path}: field 'splits' must map split names to lists of shard files, got {splits!r}"
+        )
