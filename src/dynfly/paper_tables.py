@@ -5,8 +5,9 @@ Each :class:`PaperTable` holds one table of the paper: its split, metric columns
 the paper prints as a dash (unavailable, not zero). The control-point sensitivity figure has no numbers in the
 paper, so it has no entry here.
 
-The paper does not name the split of the dynamics-strength and trajectory-quality tables; their "Base Dyn" row
-equals the DynFly row of the Test Unseen table, so both are recorded as ``test_unseen``. The compatibility table
+The paper does not name the split of the dynamics-strength and trajectory-quality tables; the dynamics-strength
+table's "Base Dyn" row equals the DynFly row of the Test Unseen table, and the trajectory-quality table (no
+navigation columns to compare) measures the same three models, so both are recorded as ``test_unseen``. The compatibility table
 reports the Full split of Test Unseen only.
 """
 
@@ -41,11 +42,18 @@ class PaperTable:
     difficulties: tuple[str, ...]
     rows: tuple[PaperRow, ...]
 
-    def row(self, label: str) -> PaperRow:
-        for row in self.rows:
-            if row.label == label:
-                return row
-        raise KeyError(f"paper table {self.key!r} has no row {label!r}; rows: {[r.label for r in self.rows]}")
+    def row(self, label: str, group: str | None = None) -> PaperRow:
+        """The row named ``label``, in the block ``group`` where the table repeats a label (the seen table's
+        25% and 100% blocks both have TravelUAV, SpatialFly and DynFly); an ambiguous label is an error."""
+        matches = [r for r in self.rows if r.label == label and (group is None or r.group == group)]
+        if len(matches) == 1:
+            return matches[0]
+        if matches:
+            blocks = [r.group for r in matches]
+            raise KeyError(f"paper table {self.key!r}: row {label!r} is in the blocks {blocks}; pass group=")
+        rows = [f"{r.label} ({r.group})" if r.group else r.label for r in self.rows]
+        where = "" if group is None else f" in the block {group!r}"
+        raise KeyError(f"paper table {self.key!r} has no row {label!r}{where}; rows: {rows}")
 
 
 def _row(

@@ -69,3 +69,18 @@ def test_report_json_round_trip_and_table(tmp_path, capsys):
     report.print_table(Console(width=200, force_terminal=False))
     out = capsys.readouterr().out
     assert "fast" in out and "skipped: no CUDA device" in out
+
+
+def test_skipped_bf16_sampling_rows_keep_their_units():
+    """A CPU without native bf16 lists the bf16 rows it skips in the units the measured rows have."""
+    from dynfly.bench.sampling import bf16_skipped
+    from dynfly.bench.settings import BenchSettings
+
+    rows = {r.name: r for r in bf16_skipped(BenchSettings.smoke_run())}
+    assert {name: r.unit for name, r in rows.items()} == {
+        "batch-1 latency bf16": "ms",
+        "batch-16 throughput bf16": "traj/s",
+    }
+    assert all(
+        r.status == "skipped" and r.note.startswith("the CPU has no native bf16") for r in rows.values()
+    )

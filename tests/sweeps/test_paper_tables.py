@@ -36,3 +36,17 @@ def test_every_row_has_every_cell() -> None:
     assert values("seen", "Human")["hard"]["SPL"] == 79.85
     with pytest.raises(KeyError, match="known"):
         paper_table("bar_full")
+
+
+def test_a_label_repeated_across_blocks_needs_its_group() -> None:
+    """The seen table has DynFly in its 25% and its 100% block: the bare label must not pick one silently."""
+    seen = paper_table("seen")
+    with pytest.raises(
+        KeyError, match=r"'DynFly' is in the blocks \['25% Training Data', '100% Training Data'\]"
+    ):
+        seen.row("DynFly")
+    assert seen.row("DynFly", "100% Training Data").values["full"]["SR"] == 40.62
+    assert seen.row("DynFly", "25% Training Data").values["full"]["SR"] == 32.93
+    assert seen.row("Human").values["full"]["SR"] == 94.51
+    with pytest.raises(KeyError, match=r"no row 'CMA' in the block '25% Training Data'"):
+        seen.row("CMA", "25% Training Data")

@@ -75,6 +75,21 @@ def test_sweep_composes_and_expands(name: str) -> None:
 
 
 @pytest.mark.parametrize("name", sorted(EXPECTED))
+def test_every_swept_variant_is_exactly_one_named_row(name: str) -> None:
+    """The table's rows and the sweep's variants (jobs without seed) match one to one: no variant falls into an
+    unnamed row or shares a row with another, and no row is left without a variant."""
+    from dynfly.aggregate.jobs import SweepStatus
+    from dynfly.aggregate.overrides import without_seed
+    from dynfly.aggregate.tables import group_jobs
+
+    cfg = compose_sweep(name)
+    jobs = expected_jobs(cfg)
+    groups = group_jobs(SweepStatus(jobs, {}, [], jobs), cfg.dynfly_table.rows)
+    assert [g.label for g in groups] == list(cfg.dynfly_table.rows)
+    assert sorted(g.overrides for g in groups) == sorted(set(map(without_seed, jobs)))
+
+
+@pytest.mark.parametrize("name", sorted(EXPECTED))
 def test_every_job_composes(name: str) -> None:
     jobs = expected_jobs(compose_sweep(name))
     for job in jobs[::3]:  # one seed of each variant: seeds differ only in `seed`

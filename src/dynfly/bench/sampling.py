@@ -70,11 +70,19 @@ def run(s: BenchSettings) -> list[Row]:
     for dtype in dtypes:
         rows += cpu_rows(head, s, dtype)
     if "bfloat16" not in dtypes:
-        for name in ("batch-1 latency bf16", f"batch-{s.large_batch} throughput bf16"):
-            rows.append(skipped(SECTION, name, "ms", "the CPU has no native bf16 (avx512_bf16 / amx_bf16)"))
+        rows += bf16_skipped(s)
     rows += compile_rows(head, s, dtypes) if s.compile else _compile_skipped(s, dtypes)
     rows += cuda_rows(s)
     return rows
+
+
+def bf16_skipped(s: BenchSettings) -> list[Row]:
+    """The bf16 rows of a CPU without native bf16, each in the unit its measured row has."""
+    reason = "the CPU has no native bf16 (avx512_bf16 / amx_bf16)"
+    return [
+        skipped(SECTION, "batch-1 latency bf16", "ms", reason),
+        skipped(SECTION, f"batch-{s.large_batch} throughput bf16", "traj/s", reason),
+    ]
 
 
 def _generate_fn(head, s: BenchSettings, batch: int, device="cpu"):

@@ -61,8 +61,14 @@ def _first_optimizer(configured: Any) -> torch.optim.Optimizer:
     raise TypeError(f"configure_optimizers returned {type(configured).__name__}; cannot find the optimizer")
 
 
-def plain_loop_seconds(module, batches: list, warmup: int, clip: float | None) -> float:
-    """Seconds of the steps after ``warmup``: ``training_step`` -> zero_grad -> backward -> (clip) -> step."""
+def plain_loop_seconds(
+    module, batches: list, warmup: int, clip: float | None, algorithm: str = "norm"
+) -> float:
+    """Seconds of the steps after ``warmup``: ``training_step`` -> zero_grad -> backward -> (clip) -> step; the
+    clipping is the Trainer's ``gradient_clip_algorithm`` (``norm`` or ``value``) at ``clip``."""
+    if algorithm not in ("norm", "value"):
+        raise ValueError(f"trainer.gradient_clip_algorithm must be 'norm' or 'value', got {algorithm!r}")
+    clip_grads = torch.nn.utils.clip_grad_norm_ if algorithm == "norm" else torch.nn.utils.clip_grad_value_
     optimizer = _first_optimizer(module.configure_optimizers())
     params = [p for g in optimizer.param_groups for p in g["params"]]
     module.train()
@@ -76,7 +82,7 @@ def plain_loop_seconds(module, batches: list, warmup: int, clip: float | None) -
             optimizer.zero_grad(set_to_none=True)
             loss.backward()
             if clip:
-                torch.nn.utils.clip_grad_norm_(params, clip)
+                clip_grads(params, clip)
             optimizer.step()
     return time.perf_counter() - start
 
@@ -133,11 +139,13 @@ def run(s: BenchSettings) -> list[Row]:
     torch.manual_seed(0)
     initial = build_module(cfg)
     clip = cfg.trainer.get("gradient_clip_val")
+    algorithm = str(cfg.trainer.get("gradient_clip_algorithm") or "norm")
     plain, light = [], []
     for _ in range(s.train_rounds):
         torch.manual_seed(0)
         plain.append(
-            s.train_steps / plain_loop_seconds(copy.deepcopy(initial), batches, s.train_warmup_steps, clip)
+            s.train_steps
+            / plain_loop_seconds(copy.deepcopy(initial), batches, s.train_warmup_steps, clip, algorithm)
         )
         torch.manual_seed(0)
         light.append(
@@ -161,6 +169,7 @@ def run(s: BenchSettings) -> list[Row]:
                 "warmup_steps": s.train_warmup_steps,
                 "parameters": sum(p.numel() for p in initial.parameters() if p.requires_grad),
                 "gradient_clip_val": clip,
+                "gradient_clip_algorithm": algorithm,
             },
         )
     ]
