@@ -148,3 +148,16 @@ def test_nan_in_a_one_dimensional_field_is_named(module_and_batch) -> None:
     batch["weight"][2] = float("nan")
     with pytest.raises(NonFiniteError, match=r"'weight'.*sample 2"):
         module.training_step(batch, 0)
+
+
+def test_a_module_without_an_optimizer_or_parameters_says_why_it_cannot_train() -> None:
+    from dynfly.errors import ConfigError
+    from dynfly.front_ends.precomputed import PrecomputedFrontEnd
+    from dynfly.heads import MLPHead
+    from dynfly.heads.baselines import FixedHead
+    from dynfly.module import MotionModule
+
+    with pytest.raises(ConfigError, match=r"MotionModule\(optimizer=None\) cannot train.*functools\.partial"):
+        MotionModule(PrecomputedFrontEnd(8), MLPHead(8, 7, hidden_dim=8)).configure_optimizers()
+    with pytest.raises(ConfigError, match="nothing to train"):
+        MotionModule(PrecomputedFrontEnd(8, freeze=True), FixedHead(8, 7)).configure_optimizers()

@@ -135,7 +135,12 @@ class MotionModule(pl.LightningModule):
     def configure_optimizers(self) -> Any:
         params = [p for p in self.parameters() if p.requires_grad]
         if not params:
-            raise ValueError("nothing to train: the head has no parameters and the front-end is frozen")
+            raise ConfigError("nothing to train: the head has no parameters and the front-end is frozen")
+        if self.optimizer_factory is None:
+            raise ConfigError(
+                "MotionModule(optimizer=None) cannot train: pass a partial torch.optim constructor taking the "
+                "parameters, e.g. functools.partial(torch.optim.AdamW, lr=1e-4) (the `optim` config group)"
+            )
         optimizer = self.optimizer_factory(params)
         if self.scheduler_factory is None:
             return optimizer
