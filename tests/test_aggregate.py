@@ -377,3 +377,14 @@ def test_the_figure_refuses_two_rows_at_one_x(tmp_path: Path) -> None:
         ".png",
         ".pdf",
     ]
+
+
+def test_a_list_valued_row_selector_matches_the_override_hydra_writes() -> None:
+    """``value_string`` spells a list as an override does, so ``{eval.splits: [a, b]}`` selects ``eval.splits=[a,b]``."""
+    from dynfly.aggregate.overrides import value_string
+    from dynfly.aggregate.tables import _matches, _row_specs
+
+    assert value_string(["test_seen", "unseen_map"]) == "[test_seen,unseen_map]"
+    assert value_string([True, None, 0.25]) == "[true,null,0.25]"
+    ((_, selector),) = _row_specs({"two splits": {"eval.splits": ["test_seen", "unseen_map"]}})
+    assert _matches(("eval.splits=[test_seen,unseen_map]", "head=mlp"), selector)

@@ -36,17 +36,6 @@ def load_run_config(ckpt_path: str | Path) -> tuple[DictConfig, dict]:
     return OmegaConf.create(config), checkpoint
 
 
-def _spelt(value: Any) -> str:
-    """A config value as an override spells it (``null``, ``true``, ``[test_seen,unseen_map]``)."""
-    if value is None:
-        return "null"
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, list | tuple):
-        return "[" + ",".join(_spelt(v) for v in value) + "]"
-    return str(value)
-
-
 def _plain(node: Any) -> dict:
     return OmegaConf.to_container(node, resolve=True) if OmegaConf.is_config(node) else dict(node or {})
 
@@ -54,9 +43,12 @@ def _plain(node: Any) -> dict:
 def eval_differences(run_eval: Any, this_eval: Any) -> list[str]:
     """One line per ``eval`` setting of this evaluation that differs from the checkpoint's training run's (settings
     the run's config does not have, e.g. added since, are left out)."""
+    from dynfly.aggregate.overrides import value_string
+
     run, this = _plain(run_eval), _plain(this_eval)
     return [
-        f"the training run's closed loop used eval.{key}={_spelt(run[key])}; this evaluation uses {_spelt(value)}"
+        f"the training run's closed loop used eval.{key}={value_string(run[key])}; this evaluation uses "
+        f"{value_string(value)}"
         for key, value in this.items()
         if key in run and run[key] != value
     ]

@@ -34,11 +34,13 @@ def without_seed(overrides: Overrides) -> Overrides:
 
 
 def value_string(value: Any) -> str:
-    """A yaml value as it reads in an override (``true``, ``null``, ``0.25``)."""
+    """A yaml value as it reads in an override (``true``, ``null``, ``0.25``, ``[test_seen,unseen_map]``)."""
     if isinstance(value, bool):
         return "true" if value else "false"
     if value is None:
         return "null"
+    if isinstance(value, list | tuple):
+        return "[" + ",".join(value_string(v) for v in value) + "]"
     return str(value)
 
 
