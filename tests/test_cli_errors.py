@@ -34,6 +34,22 @@ def test_train_bad_setting_is_one_line_exit_1_and_in_train_log(tmp_path: Path) -
     assert not (tmp_path / "metrics.json").exists()
 
 
+@pytest.mark.parametrize(
+    ("setting", "expected"),
+    [
+        ("eval.splits=[test_unseen]", "eval.splits: unknown split(s) ['test_unseen']; known: "),
+        ("ckpt_path=/nonexistent/last.ckpt", "ckpt_path='/nonexistent/last.ckpt': no such checkpoint file"),
+    ],
+)
+def test_train_names_a_bad_eval_or_resume_setting_before_it_fits(
+    tmp_path: Path, setting: str, expected: str
+) -> None:
+    """Found only after the fit (a bad eval setting) or inside Lightning's traceback (a resume path), before."""
+    done = run_module("dynfly.train", "debug=fast", setting, f"hydra.run.dir={tmp_path}")
+    assert _one_error_line(done, "dynfly.train").startswith(expected)
+    assert not (tmp_path / "checkpoints").exists()
+
+
 def test_hydra_full_error_still_gives_the_traceback(tmp_path: Path) -> None:
     done = run_module(
         "dynfly.train",

@@ -15,6 +15,7 @@ from math import comb
 import torch
 from torch import Tensor, nn
 
+from dynfly.errors import ConfigError
 from dynfly.heads.base import TrajectoryHead, check_expert, head_inputs
 from dynfly.motion.losses import DynamicAwareLoss
 from dynfly.types import Intent
@@ -27,9 +28,9 @@ def bernstein_basis(n_ctrl: int, horizon: int, dtype: torch.dtype = torch.float3
     Computed in float64, returned in ``dtype``.
     """
     if n_ctrl < 2:
-        raise ValueError(f"head.n_ctrl={n_ctrl}: a Bezier curve needs at least 2 control points")
+        raise ConfigError(f"head.n_ctrl={n_ctrl}: a Bezier curve needs at least 2 control points")
     if horizon < 2:
-        raise ValueError(f"horizon={horizon}: the Bezier head needs at least 2 waypoints")
+        raise ConfigError(f"horizon={horizon}: the Bezier head needs at least 2 waypoints")
     degree = n_ctrl - 1
     u = torch.linspace(0.0, 1.0, horizon, dtype=torch.float64)[:, None]
     k = torch.arange(n_ctrl, dtype=torch.float64)[None, :]
@@ -56,9 +57,9 @@ class BezierHead(TrajectoryHead):
     ) -> None:
         super().__init__()
         if layers < 1:
-            raise ValueError(f"head.layers={layers}: the Bezier head needs at least one hidden layer")
+            raise ConfigError(f"head.layers={layers}: the Bezier head needs at least one hidden layer")
         if not 0.0 <= dropout < 1.0:
-            raise ValueError(f"head.dropout={dropout}: expected a probability in [0, 1)")
+            raise ConfigError(f"head.dropout={dropout}: expected a probability in [0, 1)")
         self.horizon, self.context_dim, self.n_ctrl = horizon, context_dim, n_ctrl
         self.dyn_loss = dyn_loss if dyn_loss is not None else DynamicAwareLoss()
         self.register_buffer("basis", bernstein_basis(n_ctrl, horizon), persistent=False)

@@ -26,16 +26,49 @@ def _instantiate(node: DictConfig, what: str, **kwargs: Any) -> Any:
         raise ConfigError(f"{what}: cannot build {target!r}: {exc.__cause__ or exc}") from exc
 
 
+PRECOMPUTED_FRONT_END = "dynfly.front_ends.precomputed.PrecomputedFrontEnd"
+FEATURES_SOURCE = "dynfly.data.features.FeaturesSource"
+
+
 def check_config(cfg: DictConfig) -> None:
-    """Cross-setting checks Hydra cannot express (horizon agreement between data and head)."""
+    """Cross-setting checks Hydra cannot express, run before any data is built or any step is trained: the horizon
+    of data and head, the history of data and front-end, and a front-end that can read the data's batches."""
     horizon = cfg.get("horizon")
     if horizon is None or int(horizon) < 2:
         raise ConfigError(f"horizon must be an integer >= 2 (a trajectory needs two points), got {horizon!r}")
-    head_h = OmegaConf.select(cfg, "head.horizon")
-    data_h = OmegaConf.select(cfg, "data.horizon")
-    if head_h is not None and data_h is not None and int(head_h) != int(data_h):
+    _same(cfg, "head.horizon", "data.horizon", "set the top-level `horizon`")
+    _same(cfg, "front_end.history", "data.history", "leave front_end.history at its default, ${data.history}")
+    _check_front_end_reads_data(cfg)
+
+
+def _same(cfg: DictConfig, key: str, data_key: str, fix: str) -> None:
+    value, data_value = OmegaConf.select(cfg, key), OmegaConf.select(cfg, data_key)
+    if value is not None and data_value is not None and int(value) != int(data_value):
+        raise ConfigError(f"{key}={value} differs from {data_key}={data_value}; {fix}")
+
+
+def _check_front_end_reads_data(cfg: DictConfig) -> None:
+    """``front_end=precomputed`` reads the context that only ``data=features`` batches hold; a built-in front-end
+    with an encoder reads the observations that ``data=features`` batches do not hold."""
+    from dynfly.plugins import origin_of
+
+    front_end = str(OmegaConf.select(cfg, "front_end._target_", default=""))
+    source = str(OmegaConf.select(cfg, "data.source._target_", default=""))
+    if not front_end or not source:
+        return
+    if front_end == PRECOMPUTED_FRONT_END and source != FEATURES_SOURCE:
         raise ConfigError(
-            f"head.horizon={head_h} differs from data.horizon={data_h}; set the top-level `horizon`"
+            f"front_end=precomputed reads precomputed context from the batch, which data.source._target_={source!r} "
+            "does not write: pair it with data=features (python -m dynfly.export_features writes them)"
+        )
+    if (
+        source == FEATURES_SOURCE
+        and front_end != PRECOMPUTED_FRONT_END
+        and origin_of(front_end) == "built-in"
+    ):
+        raise ConfigError(
+            f"data=features holds precomputed context, not the observations front_end._target_={front_end!r} "
+            "encodes: pair it with front_end=precomputed"
         )
 
 
@@ -73,6 +106,12 @@ def build_head(cfg: DictConfig) -> TrajectoryHead:
 
 def build_datamodule(cfg: DictConfig):
     return _instantiate(cfg.data, "data")
+
+
+def build_trainer(cfg: DictConfig, **kwargs: Any):
+    """The Lightning ``Trainer`` of ``cfg.trainer`` (``kwargs``: its loggers and callbacks); a bad setting is one
+    :class:`ConfigError` naming it."""
+    return _instantiate(cfg.trainer, "trainer", **kwargs)
 
 
 def build_module(cfg: DictConfig):

@@ -45,6 +45,44 @@ def closed_loop_device(setting: str | None = "auto") -> torch.device:
     return device
 
 
+#: ``(setting, least value, may be null)`` of the integer ``eval`` settings
+EVAL_COUNTS: tuple[tuple[str, int, bool], ...] = (
+    ("max_episodes", 1, True),
+    ("batch_size", 1, False),
+    ("max_steps", 1, False),
+    ("execute", 1, False),
+    ("steps", 1, True),
+    ("plot_episodes", 0, False),
+)
+#: the ``eval`` settings that are distances in metres (or, for ``ndtw_eta``, a positive normaliser)
+EVAL_DISTANCES: tuple[str, ...] = ("stop_distance", "success_radius", "ndtw_eta")
+
+
+def check_eval_settings(eval_cfg: DictConfig) -> torch.device:
+    """Check every ``eval`` setting before anything is trained or flown (a :class:`ConfigError` names the first bad
+    one); returns the device of ``eval.device``."""
+    from dynfly.data.source import SPLITS
+
+    splits = eval_cfg.get("splits")
+    if isinstance(splits, str) or not isinstance(splits, Sequence) or not splits:
+        raise ConfigError(f"eval.splits={splits!r}: expected a non-empty list of splits, e.g. [test_seen]")
+    unknown = [split for split in splits if split not in SPLITS]
+    if unknown:
+        raise ConfigError(f"eval.splits: unknown split(s) {unknown}; known: {', '.join(SPLITS)}")
+    for name, least, optional in EVAL_COUNTS:
+        value = eval_cfg.get(name)
+        if value is None and optional:
+            continue
+        if isinstance(value, bool) or not isinstance(value, int) or value < least:
+            none = " (or null)" if optional else ""
+            raise ConfigError(f"eval.{name}={value!r}: expected an integer >= {least}{none}")
+    for name in EVAL_DISTANCES:
+        value = eval_cfg.get(name)
+        if isinstance(value, bool) or not isinstance(value, int | float) or not 0 < value < float("inf"):
+            raise ConfigError(f"eval.{name}={value!r}: expected a finite number > 0")
+    return closed_loop_device(eval_cfg.get("device"))
+
+
 def cuda_graph_unused(module, device: torch.device) -> str | None:
     """The warning for a head asked to replay its sampler as a CUDA graph while the closed loop runs off CUDA."""
     if not getattr(getattr(module, "head", None), "cuda_graph", False) or device.type == "cuda":

@@ -9,3 +9,10 @@ class ConfigError(ValueError):
 
 class NonFiniteError(FloatingPointError):
     """A NaN or Inf in a batch or a loss term (names the step, the key or term, and where it came from)."""
+
+
+class MissingFileError(ConfigError, FileNotFoundError):
+    """A file or folder that a setting names does not exist (names the setting and the path).
+
+    A :class:`ConfigError`, so the entry points report it in one line, and a :class:`FileNotFoundError`, which is
+    what callers of the Python API expect to catch."""

@@ -58,7 +58,7 @@ def evaluate(cfg: DictConfig) -> dict[str, Any]:
     import lightning.pytorch as pl
 
     from dynfly.build import build_datamodule, build_module
-    from dynfly.closed_loop import closed_loop_device, closed_loop_policy, run_closed_loop
+    from dynfly.closed_loop import check_eval_settings, closed_loop_policy, run_closed_loop
     from dynfly.heads.inference import apply_inference_settings
     from dynfly.run_info import git_revision, write_metrics
     from dynfly.train import output_dir
@@ -68,11 +68,8 @@ def evaluate(cfg: DictConfig) -> dict[str, Any]:
             "ckpt_path is required: the checkpoint to evaluate, e.g. "
             "`python -m dynfly.evaluate ckpt_path=logs/<task>/runs/<time>/checkpoints/last.ckpt`"
         )
-    device = closed_loop_device(cfg.eval.get("device"))
-    try:
-        run_cfg, checkpoint = load_run_config(cfg.ckpt_path)
-    except (FileNotFoundError, ValueError) as exc:  # the messages name ckpt_path and the file
-        raise ConfigError(str(exc)) from exc
+    device = check_eval_settings(cfg.eval)
+    run_cfg, checkpoint = load_run_config(cfg.ckpt_path)
     if cfg.get("data") is not None:
         run_cfg.data = cfg.data
     module = build_module(run_cfg)

@@ -233,10 +233,7 @@ def main(argv: list[str] | None = None) -> Path:
 
     try:
         format = resolve_format(args.out, args.get("format"))  # before the checkpoint is read
-        try:
-            layer = MotionLayer.from_checkpoint(args.ckpt_path)
-        except (FileNotFoundError, ValueError) as exc:  # the messages name ckpt_path and the file
-            raise ConfigError(str(exc)) from exc
+        layer = MotionLayer.from_checkpoint(args.ckpt_path)
         tokens = args.get("tokens")
         if tokens is None:
             fe = layer.config.get("front_end", {})

@@ -141,14 +141,14 @@ class MotionModule(pl.LightningModule):
                 "MotionModule(optimizer=None) cannot train: pass a partial torch.optim constructor taking the "
                 "parameters, e.g. functools.partial(torch.optim.AdamW, lr=1e-4) (the `optim` config group)"
             )
-        optimizer = self.optimizer_factory(params)
+        optimizer = _built("optim", self.optimizer_factory, params)
         if self.scheduler_factory is None:
             return optimizer
         kwargs = {}
         keywords = getattr(self.scheduler_factory, "keywords", {})
         if "T_max" in keywords and keywords["T_max"] is None:
             kwargs["T_max"] = self._scheduler_steps()
-        scheduler = self.scheduler_factory(optimizer, **kwargs)
+        scheduler = _built("scheduler", self.scheduler_factory, optimizer, **kwargs)
         return {
             "optimizer": optimizer,
             "lr_scheduler": {"scheduler": scheduler, "interval": self.scheduler_interval},
@@ -168,3 +168,14 @@ class MotionModule(pl.LightningModule):
 
     def on_save_checkpoint(self, checkpoint: dict[str, Any]) -> None:
         checkpoint["dynfly_config"] = self.config
+
+
+def _built(group: str, factory: Callable[..., Any], *args: Any, **kwargs: Any) -> Any:
+    """``factory(*args, **kwargs)``; torch's argument checks (``lr='abc'``, ``lr=-1``) become a
+    :class:`ConfigError` naming the config ``group`` and the partial's settings."""
+    try:
+        return factory(*args, **kwargs)
+    except (TypeError, ValueError) as exc:
+        name = getattr(getattr(factory, "func", factory), "__name__", repr(factory))
+        settings = getattr(factory, "keywords", {})
+        raise ConfigError(f"{group}: cannot build {name} with {settings}: {exc}") from exc

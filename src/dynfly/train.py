@@ -41,26 +41,30 @@ def output_dir(cfg: DictConfig) -> Path:
 def train(cfg: DictConfig) -> dict[str, Any]:
     """Fit (unless the head has nothing to learn or the policy is the expert), validate, test closed loop."""
     import lightning.pytorch as pl
-    from hydra.utils import instantiate
 
-    from dynfly.build import build_datamodule, build_module
-    from dynfly.closed_loop import closed_loop_device, closed_loop_policy, run_closed_loop
+    from dynfly.build import build_datamodule, build_module, build_trainer, check_config
+    from dynfly.closed_loop import check_eval_settings, closed_loop_policy, run_closed_loop
     from dynfly.run_info import git_revision, hydra_choices, write_metrics
 
     if cfg.policy not in ("model", "expert"):
         raise ConfigError(f"policy must be 'model' or 'expert', got {cfg.policy!r}")
-    # checked before training, so a bad eval.device cannot cost a whole fit
-    device = closed_loop_device(cfg.eval.get("device")) if cfg.closed_loop else None
+    # checked before any data is built or step trained, so a bad setting cannot cost a whole fit
+    check_config(cfg)
+    device = check_eval_settings(cfg.eval) if cfg.closed_loop else None
     out = output_dir(cfg)
     pl.seed_everything(int(cfg.seed), workers=True)
-    datamodule = build_datamodule(cfg)
+    datamodule = build_datamodule(
+        cfg
+    )  # first: the module's initial weights are drawn after it (the seed's meaning)
     module = build_module(cfg)
+    fitted = cfg.policy == "model" and module.head.trainable
+    if fitted:
+        check_resume_checkpoint(cfg.get("ckpt_path"), module)
     loggers = instantiate_named(cfg.get("logger"))
     callbacks = instantiate_named(cfg.get("callbacks"))
-    trainer: pl.Trainer = instantiate(cfg.trainer, logger=loggers or False, callbacks=callbacks)
+    trainer: pl.Trainer = build_trainer(cfg, logger=loggers or False, callbacks=callbacks)
 
     checkpoint = None
-    fitted = cfg.policy == "model" and module.head.trainable
     if fitted:
         trainer.fit(module, datamodule=datamodule, ckpt_path=cfg.get("ckpt_path"))
         checkpoint = _best_checkpoint(trainer)
@@ -105,6 +109,22 @@ def train(cfg: DictConfig) -> dict[str, Any]:
         log.info("metrics written to %s", out / "metrics.json")
     _finish_wandb(loggers)
     return metrics
+
+
+#: ``ckpt_path`` values that Lightning resolves itself (``last``: the newest checkpoint of this run's folder)
+LIGHTNING_CKPT_PATHS = ("last", "hpc")
+
+
+def check_resume_checkpoint(ckpt_path: str | None, module) -> None:
+    """A resume ``ckpt_path`` must be a readable checkpoint whose weights fit ``module``: checked before the fit, so
+    that a wrong path or a checkpoint of other sizes is one line, not a traceback from inside Lightning.
+    Lightning's own values (``last``, ``hpc``, ``registry...``) are left to Lightning."""
+    from dynfly.front_ends.checkpoint import check_weights_fit, read_checkpoint
+
+    if ckpt_path in (None, "") or ckpt_path in LIGHTNING_CKPT_PATHS or str(ckpt_path).startswith("registry"):
+        return
+    checkpoint = read_checkpoint(ckpt_path, setting="ckpt_path")
+    check_weights_fit(module, checkpoint["state_dict"], f"ckpt_path={str(ckpt_path)!r}")
 
 
 def _best_checkpoint(trainer) -> str | None:

@@ -20,6 +20,7 @@ import torch
 
 from dynfly.bench.report import Row, speedup_row
 from dynfly.bench.settings import BenchSettings
+from dynfly.errors import ConfigError
 
 SECTION = "2 training"
 TARGET = 0.9
@@ -67,7 +68,7 @@ def plain_loop_seconds(
     """Seconds of the steps after ``warmup``: ``training_step`` -> zero_grad -> backward -> (clip) -> step; the
     clipping is the Trainer's ``gradient_clip_algorithm`` (``norm`` or ``value``) at ``clip``."""
     if algorithm not in ("norm", "value"):
-        raise ValueError(f"trainer.gradient_clip_algorithm must be 'norm' or 'value', got {algorithm!r}")
+        raise ConfigError(f"trainer.gradient_clip_algorithm must be 'norm' or 'value', got {algorithm!r}")
     clip_grads = torch.nn.utils.clip_grad_norm_ if algorithm == "norm" else torch.nn.utils.clip_grad_value_
     optimizer = _first_optimizer(module.configure_optimizers())
     params = [p for g in optimizer.param_groups for p in g["params"]]

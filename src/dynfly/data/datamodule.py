@@ -6,6 +6,7 @@ import lightning.pytorch as pl
 from torch.utils.data import DataLoader, Dataset
 
 from dynfly.data.source import DataSource
+from dynfly.errors import ConfigError
 
 
 class DynflyDataModule(pl.LightningDataModule):
@@ -27,6 +28,24 @@ class DynflyDataModule(pl.LightningDataModule):
         max_val_samples: int | None = None,
     ) -> None:
         super().__init__()
+        for name, value, least in (
+            ("horizon", horizon, 2),
+            ("history", history, 0),
+            ("batch_size", batch_size, 1),
+        ):
+            _check_count(name, value, least)
+        _check_count("num_workers", num_workers, 0)
+        for name, value in (
+            ("eval_batch_size", eval_batch_size),
+            ("max_train_samples", max_train_samples),
+            ("max_val_samples", max_val_samples),
+        ):
+            if value is not None:
+                _check_count(name, value, 1)
+        if isinstance(fraction, bool) or not isinstance(fraction, int | float) or not 0.0 < fraction <= 1.0:
+            raise ConfigError(
+                f"data.fraction={fraction!r}: the share of the training split to keep, in (0, 1]"
+            )
         self.source = source
         self.horizon, self.history = horizon, history
         self.batch_size, self.eval_batch_size = batch_size, eval_batch_size or batch_size
@@ -45,7 +64,7 @@ class DynflyDataModule(pl.LightningDataModule):
                 step = len(ds) / limit
                 ds = Subset(ds, [int(i * step) for i in range(limit)])
             if len(ds) == 0:
-                raise ValueError(f"data: split {split!r} of source {self.source.name!r} has no samples")
+                raise ConfigError(f"data: split {split!r} of source {self.source.name!r} has no samples")
             self._datasets[split] = ds
         return self._datasets[split]
 
@@ -69,3 +88,9 @@ class DynflyDataModule(pl.LightningDataModule):
 
     def val_dataloader(self) -> DataLoader:
         return self._loader("val", False, self.eval_batch_size)
+
+
+def _check_count(name: str, value: object, least: int) -> None:
+    """``data.<name>`` must be an integer >= ``least`` (a ConfigError names it)."""
+    if isinstance(value, bool) or not isinstance(value, int) or value < least:
+        raise ConfigError(f"data.{name}={value!r}: expected an integer >= {least}")

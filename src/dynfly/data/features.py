@@ -42,6 +42,7 @@ from torch.utils.data import Dataset
 from dynfly.data import schema
 from dynfly.data.episode import Episode
 from dynfly.data.source import check_split, keep_fraction
+from dynfly.errors import ConfigError, MissingFileError
 
 FORMAT, VERSION = "dynfly-features", 1
 MANIFEST = "manifest.json"
@@ -147,7 +148,7 @@ class FeaturesSource:
         self.path = Path(path)
         manifest_path = self.path / MANIFEST
         if not manifest_path.is_file():
-            raise FileNotFoundError(
+            raise MissingFileError(
                 f"data.source.path={str(path)!r}: no {MANIFEST} (write one with dynfly.export_features)"
             )
         try:
@@ -177,7 +178,7 @@ class FeaturesSource:
             return self._cache[split]
         shards = self.manifest["splits"].get(split)
         if not shards:
-            raise ValueError(
+            raise ConfigError(
                 f"data.source.path={str(self.path)!r}: no features for split {split!r}; "
                 f"available: {', '.join(self.splits) or 'none'}"
             )
@@ -187,7 +188,7 @@ class FeaturesSource:
         for name in shards:
             file = self.path / name
             if not file.is_file():
-                raise FileNotFoundError(
+                raise MissingFileError(
                     f"{self.path / MANIFEST}: shard {name!r} of split {split!r} is missing"
                 )
             with safe_open(str(file), framework="pt") as f:
@@ -230,7 +231,7 @@ class FeaturesSource:
     def dataset(self, split: str, horizon: int, history: int, fraction: float = 1.0) -> Dataset:
         check_split(split)
         if int(horizon) != self.horizon:
-            raise ValueError(
+            raise ConfigError(
                 f"data.horizon={horizon} but the features at {str(self.path)!r} hold horizon {self.horizon}; "
                 f"set horizon={self.horizon} or export again"
             )

@@ -43,6 +43,7 @@ import torch.nn.functional as F
 from dynfly.data import schema
 from dynfly.data.episode import Episode, EpisodeDataset
 from dynfly.data.source import check_split, held_out, keep_fraction
+from dynfly.errors import ConfigError, MissingFileError
 
 log = logging.getLogger(__name__)
 
@@ -149,11 +150,11 @@ class OpenUAVSource:
     ) -> None:
         self.root = Path(root)
         if not self.root.is_dir():
-            raise FileNotFoundError(f"data.source.root={str(root)!r}: no such directory")
+            raise MissingFileError(f"data.source.root={str(root)!r}: no such directory")
         files = dict(DEFAULT_SPLIT_FILES)
         for key, value in dict(split_files or {}).items():
             if key not in DEFAULT_SPLIT_FILES:
-                raise ValueError(
+                raise ConfigError(
                     f"data.source.split_files: unknown key {key!r}; known: {', '.join(DEFAULT_SPLIT_FILES)}"
                 )
             files[key] = value
@@ -164,7 +165,7 @@ class OpenUAVSource:
         self.unseen_maps = tuple(unseen_maps)
         size = (view_size, view_size) if isinstance(view_size, int) else tuple(int(s) for s in view_size)
         if len(size) != 2 or min(size) < 1:
-            raise ValueError(f"data.source.view_size must be an int or [h, w] >= 1, got {view_size!r}")
+            raise ConfigError(f"data.source.view_size must be an int or [h, w] >= 1, got {view_size!r}")
         self.view_size: tuple[int, int] = size  # type: ignore[assignment]
         self.skipped: list[SkippedRecord] = []
         self._entries: dict[str, list[tuple[str, int]]] = {}
@@ -372,7 +373,7 @@ class OpenUAVSource:
         entries = self._split_entries(key)
         if key == "val" and self._holding_out() and not entries:
             n = len({rel for rel, _ in self._file_entries("train")})
-            raise ValueError(
+            raise ConfigError(
                 f"data.source.val_holdout={self.val_holdout} holds out none of the {n} training episodes "
                 f"(round({self.val_holdout} x {n}) = 0, and one is always kept for training): raise it, or name "
                 "a validation file in data.source.split_files.val"

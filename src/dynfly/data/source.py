@@ -10,6 +10,7 @@ from typing import Any, Protocol, runtime_checkable
 from torch.utils.data import Dataset
 
 from dynfly.data.episode import Episode
+from dynfly.errors import ConfigError
 
 SPLITS: tuple[str, ...] = ("train", "val", "test_seen", "unseen_map", "unseen_object")
 EVAL_SPLITS: tuple[str, ...] = ("test_seen", "unseen_map", "unseen_object")
@@ -51,7 +52,7 @@ def _ranked(episode_ids: list[str]) -> list[str]:
 def keep_fraction(episode_ids: list[str], fraction: float) -> set[str]:
     """The ids kept at ``fraction`` of the episodes: the lowest stable hashes, so 25% is a subset of 50%."""
     if not 0.0 < fraction <= 1.0:
-        raise ValueError(f"data.fraction must be in (0, 1], got {fraction}")
+        raise ConfigError(f"data.fraction must be in (0, 1], got {fraction}")
     ranked = _ranked(episode_ids)
     n = max(1, round(fraction * len(ranked))) if ranked else 0
     return set(ranked[:n])
@@ -61,7 +62,7 @@ def held_out(episode_ids: list[str], fraction: float) -> set[str]:
     """The ids held out of training at ``fraction``: ``round(fraction * n)`` of them, never all, taken from the
     highest stable hashes (the end of the ranking whose start :func:`keep_fraction` takes)."""
     if not 0.0 <= fraction < 1.0:
-        raise ValueError(f"data.source.val_holdout must be in [0, 1), got {fraction}")
+        raise ConfigError(f"data.source.val_holdout must be in [0, 1), got {fraction}")
     ranked = _ranked(episode_ids)
     n = min(round(fraction * len(ranked)), max(len(ranked) - 1, 0))
     return set(ranked[len(ranked) - n :]) if n else set()

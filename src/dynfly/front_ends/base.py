@@ -9,6 +9,7 @@ from __future__ import annotations
 import torch
 from torch import Tensor, nn
 
+from dynfly.errors import ConfigError
 from dynfly.types import Intent
 
 
@@ -53,7 +54,7 @@ def intent_loss(pred: Tensor, expert: Tensor, kind: str = "traveluav", eps: floa
     if kind == "smooth_l1":
         return torch.nn.functional.smooth_l1_loss(pred, expert)
     if kind != "traveluav":
-        raise ValueError(f"front_end.intent_loss: unknown kind {kind!r}; known: 'traveluav', 'smooth_l1'")
+        raise ConfigError(f"front_end.intent_loss: unknown kind {kind!r}; known: 'traveluav', 'smooth_l1'")
     dist_pred, dist_exp = pred.norm(dim=-1), expert.norm(dim=-1)
     cos = (pred * expert).sum(-1) / (dist_pred * dist_exp + eps)
     return (dist_pred - dist_exp).abs().mean() + (1.0 - cos).mean()

@@ -13,6 +13,7 @@ import torch
 from torch import Tensor, nn
 
 from dynfly.data import schema
+from dynfly.errors import ConfigError
 
 #: semantic ids are clamped into ``[0, SEMANTIC_CLASSES)`` before the embedding.
 SEMANTIC_CLASSES = 32
@@ -115,7 +116,7 @@ class InstructionEncoder(nn.Module):
     ) -> None:
         super().__init__()
         if pooling not in ("mean", "attention"):
-            raise ValueError(
+            raise ConfigError(
                 f"front_end instruction pooling={pooling!r}: unknown; known: 'mean', 'attention'"
             )
         self.vocab, self.max_words, self.layers, self.pooling = vocab, max_words, layers, pooling
@@ -134,7 +135,7 @@ class InstructionEncoder(nn.Module):
     def forward(self, ids: Tensor) -> tuple[Tensor, Tensor, Tensor]:
         """Returns ``(tokens [B, L, dim], padding [B, L] bool (True = padding), pooled [B, dim])``."""
         if ids.numel() and (int(ids.max()) >= self.vocab or int(ids.min()) < 0):
-            raise ValueError(
+            raise ConfigError(
                 f"front_end.vocab={self.vocab}: instruction ids must lie in [0, {self.vocab}), "
                 f"got min {int(ids.min())}, max {int(ids.max())} (tokenize with the same vocab)"
             )
@@ -143,7 +144,7 @@ class InstructionEncoder(nn.Module):
         x = self.embed(ids)
         if self.layers > 0:
             if ids.shape[1] > self.max_words:
-                raise ValueError(
+                raise ConfigError(
                     f"front_end instruction encoder: the batch's instructions have {ids.shape[1]} word ids, more "
                     f"than its {self.max_words} learned positions (instruction_layers > 0): tokenize instructions "
                     f"to at most {self.max_words} words (the data source's instruction_length)"
@@ -174,7 +175,7 @@ class PoseHistoryEncoder(nn.Module):
 
     def forward(self, history: Tensor, mask: Tensor) -> Tensor:
         if history.shape[1] != self.history:
-            raise ValueError(
+            raise ConfigError(
                 f"front_end.history={self.history} but the batch has {history.shape[1]} history entries "
                 "(set data.history to match)"
             )
@@ -229,7 +230,7 @@ class SlotMemory(nn.Module):
     def forward(self, frames: Tensor, mask: Tensor) -> Tensor:
         b, k, v = frames.shape[:3]
         if k != self.history:
-            raise ValueError(
+            raise ConfigError(
                 f"front_end.history={self.history} but history_depth has {k} frames (set data.history to match)"
             )
         depth = depth_code_metres(frames) if frames.dtype == torch.uint8 else frames
@@ -266,7 +267,7 @@ class WaypointHistoryEncoder(nn.Module):
     def forward(self, history: Tensor, mask: Tensor) -> Tensor:
         b, k = history.shape[:2]
         if k != self.history:
-            raise ValueError(
+            raise ConfigError(
                 f"front_end.history={self.history} but the batch has {k} history entries (set data.history to match)"
             )
         m = mask.unsqueeze(-1).to(history.dtype)

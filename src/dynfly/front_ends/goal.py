@@ -20,6 +20,7 @@ import torch
 from torch import Tensor, nn
 
 from dynfly.data import schema
+from dynfly.errors import ConfigError
 
 #: goal distances (metres) at which the bearing from the current pose is written out, see :func:`goal_features`.
 DISTANCES: tuple[float, ...] = (25.0, 75.0, 150.0, 300.0)
@@ -129,7 +130,7 @@ class GoalEncoder(nn.Module):
     ) -> None:
         super().__init__()
         if scale <= 0 or bands < 0:
-            raise ValueError(
+            raise ConfigError(
                 f"front_end goal encoder: odometry_scale must be > 0 and odometry_bands >= 0, "
                 f"got {scale!r}, {bands!r}"
             )

@@ -5,6 +5,7 @@ from __future__ import annotations
 from torch import Tensor
 
 from dynfly.data import schema
+from dynfly.errors import ConfigError
 from dynfly.front_ends.base import FrontEnd, intent_loss
 from dynfly.front_ends.checkpoint import load_front_end_weights
 from dynfly.types import Intent
@@ -36,13 +37,13 @@ class LearnedFrontEnd(FrontEnd):
     ) -> None:
         super().__init__(freeze=freeze)
         if int(context_dim) < 1:
-            raise ValueError(f"front_end.context_dim must be >= 1, got {context_dim!r}")
+            raise ConfigError(f"front_end.context_dim must be >= 1, got {context_dim!r}")
         if intent_loss not in INTENT_LOSSES:
-            raise ValueError(
+            raise ConfigError(
                 f"front_end.intent_loss={intent_loss!r}: unknown; known: {', '.join(INTENT_LOSSES)}"
             )
         if intent_weight < 0:
-            raise ValueError(f"front_end.intent_weight must be >= 0, got {intent_weight!r}")
+            raise ConfigError(f"front_end.intent_weight must be >= 0, got {intent_weight!r}")
         self.context_dim = int(context_dim)
         self.context_tokens = bool(context_tokens)
         self.intent_weight, self.intent_kind = float(intent_weight), intent_loss

@@ -13,6 +13,7 @@ import torch
 from torch import Tensor
 
 from dynfly.data import schema
+from dynfly.errors import ConfigError
 
 DEPTH_KINDS: tuple[str, ...] = ("planar", "perspective")
 
@@ -48,7 +49,7 @@ def camera_rays(height: int, width: int, fov_deg: float = 90.0, kind: str = "pla
     along the ray (unit rays). Focal length ``f = (W / 2) / tan(fov / 2)`` in pixels for both axes.
     """
     if kind not in DEPTH_KINDS:
-        raise ValueError(f"front_end.depth_kind={kind!r}: unknown; known: {', '.join(DEPTH_KINDS)}")
+        raise ConfigError(f"front_end.depth_kind={kind!r}: unknown; known: {', '.join(DEPTH_KINDS)}")
     f = (width / 2.0) / math.tan(math.radians(fov_deg) / 2.0)
     cols = (torch.arange(width, dtype=torch.float32) + 0.5 - width / 2.0) / f
     rows = (torch.arange(height, dtype=torch.float32) + 0.5 - height / 2.0) / f

@@ -13,6 +13,7 @@ import torch
 from torch import Tensor, nn
 
 from dynfly.data import schema
+from dynfly.errors import ConfigError
 from dynfly.front_ends.encoders import (
     AttentionReadout,
     InstructionEncoder,
@@ -74,10 +75,10 @@ class LongFlyFrontEnd(LearnedFrontEnd):
         )
         d = self.context_dim
         if not 0.0 <= history_dropout < 1.0:
-            raise ValueError(f"front_end.history_dropout must lie in [0, 1), got {history_dropout!r}")
+            raise ConfigError(f"front_end.history_dropout must lie in [0, 1), got {history_dropout!r}")
         self.history_dropout = float(history_dropout)
         if d % heads:
-            raise ValueError(f"front_end.context_dim={d} must be divisible by front_end.heads={heads}")
+            raise ConfigError(f"front_end.context_dim={d} must be divisible by front_end.heads={heads}")
         self.views = ViewEncoder(d, channels=channels, semantic_dim=semantic_dim)
         self.instruction = InstructionEncoder(
             d, vocab=vocab, layers=instruction_layers, heads=heads, pooling=instruction_pooling

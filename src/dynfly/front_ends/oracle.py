@@ -12,6 +12,7 @@ import torch
 from torch import Tensor
 
 from dynfly.data import schema
+from dynfly.errors import ConfigError
 from dynfly.front_ends.encoders import InstructionEncoder, PoseHistoryEncoder, ViewEncoder, mlp
 from dynfly.front_ends.goal import GoalEncoder, goal_inputs
 from dynfly.front_ends.learned import LearnedFrontEnd
@@ -51,7 +52,7 @@ class OracleFrontEnd(LearnedFrontEnd):
             checkpoint=checkpoint,
         )
         if target_noise < 0:
-            raise ValueError(f"front_end.target_noise must be >= 0 metres, got {target_noise!r}")
+            raise ConfigError(f"front_end.target_noise must be >= 0 metres, got {target_noise!r}")
         self.target_noise = float(target_noise)
         d = self.context_dim
         self.views = ViewEncoder(d, channels=channels, semantic_dim=semantic_dim)

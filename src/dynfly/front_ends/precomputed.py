@@ -5,6 +5,7 @@ from __future__ import annotations
 from torch import Tensor
 
 from dynfly.data import schema
+from dynfly.errors import ConfigError
 from dynfly.front_ends.base import FrontEnd
 from dynfly.types import Intent
 
@@ -29,7 +30,7 @@ class PrecomputedFrontEnd(FrontEnd):
                 )
         context, target = batch[schema.CONTEXT], batch[schema.PRED_TARGET]
         if context.dim() not in (2, 3) or context.shape[-1] != self.context_dim:
-            raise ValueError(
+            raise ConfigError(
                 f"front_end.context_dim={self.context_dim} but the precomputed context has shape "
                 f"{tuple(context.shape)} (expected [B, {self.context_dim}] or [B, M, {self.context_dim}]); "
                 "set front_end.context_dim (size.context_dim) to the features' D"

@@ -14,6 +14,7 @@ import torch.nn.functional as F
 from torch import Tensor, nn
 
 from dynfly.data import schema
+from dynfly.errors import ConfigError
 from dynfly.front_ends.encoders import (
     AttentionReadout,
     InstructionEncoder,
@@ -134,9 +135,9 @@ class SpatialFlyFrontEnd(LearnedFrontEnd):
         )
         d, e = self.context_dim, int(hidden_dim)
         if e % heads:
-            raise ValueError(f"front_end.hidden_dim={e} must be divisible by front_end.heads={heads}")
+            raise ConfigError(f"front_end.hidden_dim={e} must be divisible by front_end.heads={heads}")
         if grid < 1:
-            raise ValueError(f"front_end.grid must be >= 1, got {grid!r}")
+            raise ConfigError(f"front_end.grid must be >= 1, got {grid!r}")
         lift_depth(torch.ones(1, 1, 1, 1), view_rotations(), depth_kind)  # validates depth_kind early
         self.depth_kind = depth_kind
         self.register_buffer("rotations", view_rotations(), persistent=False)

@@ -9,6 +9,7 @@ from __future__ import annotations
 import torch
 from torch import Tensor, nn
 
+from dynfly.errors import ConfigError
 from dynfly.types import Intent
 
 
@@ -42,7 +43,7 @@ def head_inputs(intent: Intent, context_dim: int) -> tuple[Tensor, Tensor]:
     """The pooled context ``[B, D]`` and the target ``[B, 3]`` of ``intent``, checked against ``context_dim``."""
     context = pool_context(intent.context)
     if context.dim() != 2 or context.shape[-1] != context_dim:
-        raise ValueError(
+        raise ConfigError(
             f"head: intent.context has shape {tuple(intent.context.shape)}, expected [B, {context_dim}] or "
             f"[B, M, {context_dim}] (head.context_dim={context_dim}; check front_end.context_dim)"
         )
@@ -57,7 +58,7 @@ def head_inputs(intent: Intent, context_dim: int) -> tuple[Tensor, Tensor]:
 def check_expert(expert: Tensor, horizon: int) -> None:
     """Raise a clear error unless the expert waypoints are ``[B, horizon, 3]``."""
     if expert.dim() != 3 or expert.shape[1:] != (horizon, 3):
-        raise ValueError(
+        raise ConfigError(
             f"head: expert waypoints must be [B, {horizon}, 3] (horizon={horizon}), got {tuple(expert.shape)}"
         )
 

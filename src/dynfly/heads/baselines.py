@@ -11,6 +11,7 @@ from __future__ import annotations
 import torch
 from torch import Tensor
 
+from dynfly.errors import ConfigError
 from dynfly.heads.base import TrajectoryHead, check_expert, head_inputs
 from dynfly.motion.losses import DynamicAwareLoss
 from dynfly.types import Intent
@@ -24,7 +25,7 @@ class _ParameterFreeHead(TrajectoryHead):
     ) -> None:
         super().__init__()
         if not spacing > 0:
-            raise ValueError(f"head.spacing={spacing}: the step length must be > 0 (metres)")
+            raise ConfigError(f"head.spacing={spacing}: the step length must be > 0 (metres)")
         self.horizon, self.context_dim, self.spacing = horizon, context_dim, float(spacing)
         self.dyn_loss = dyn_loss if dyn_loss is not None else DynamicAwareLoss()
 

@@ -20,6 +20,7 @@ from collections.abc import Callable
 import torch
 from torch import Tensor
 
+from dynfly.errors import ConfigError
 from dynfly.motion.precision import autocast_off
 
 
@@ -40,7 +41,7 @@ def without_autocast(device_type: str) -> contextlib.AbstractContextManager:
 
 def _require_cuda(example_inputs: tuple[Tensor, ...]) -> None:
     if not torch.cuda.is_available():
-        raise RuntimeError("head.cuda_graph=true needs CUDA; no CUDA device is available")
+        raise ConfigError("head.cuda_graph=true needs CUDA; no CUDA device is available")
     if not all(t.is_cuda for t in example_inputs):
         raise ValueError("GraphedSampler: every input must live on a CUDA device")
 

@@ -8,13 +8,14 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
+from dynfly.errors import ConfigError
 from dynfly.native import small_rows
 
 
 def mlp(in_dim: int, hidden_dim: int, out_dim: int, layers: int = 2, dropout: float = 0.0) -> nn.Sequential:
     """``layers`` hidden ``Linear -> GELU (-> Dropout)`` blocks of width ``hidden_dim``, then ``Linear -> out_dim``."""
     if layers < 1:
-        raise ValueError(f"head.layers={layers}: an MLP needs at least one hidden layer")
+        raise ConfigError(f"head.layers={layers}: an MLP needs at least one hidden layer")
     mods: list[nn.Module] = []
     width = in_dim
     for _ in range(layers):
@@ -178,7 +179,7 @@ class PreNormEncoderBlock(nn.Module):
     ) -> None:
         super().__init__()
         if dim % heads:
-            raise ValueError(f"head.hidden_dim={dim} must be divisible by head.heads={heads}")
+            raise ConfigError(f"head.hidden_dim={dim} must be divisible by head.heads={heads}")
         self.heads, self.dropout = heads, dropout
         hidden = int(dim * mlp_ratio)
         self.norm1 = nn.LayerNorm(dim, eps=eps)

@@ -31,6 +31,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
+from dynfly.errors import ConfigError
 from dynfly.heads.base import TrajectoryHead, check_expert, head_inputs
 from dynfly.heads.graphed_sampler import GraphedSampler
 from dynfly.heads.inference import INFERENCE_DTYPES
@@ -82,7 +83,7 @@ class SplineDiTHead(TrajectoryHead):
         super().__init__()
         flow.check_solver(solver, steps)
         if inference_dtype not in INFERENCE_DTYPES:
-            raise ValueError(
+            raise ConfigError(
                 f"head.inference_dtype={inference_dtype!r}: unknown; known: {', '.join(INFERENCE_DTYPES)}"
             )
         self.horizon, self.context_dim, self.n_ctrl = horizon, context_dim, n_ctrl

@@ -23,6 +23,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
+from dynfly.errors import ConfigError
 from dynfly.heads.layers import AdaLNZeroBlock, PreNormEncoderBlock, modulate, timestep_embedding
 from dynfly.native import small_rows
 
@@ -48,13 +49,13 @@ class SplineDiT(nn.Module):
     ) -> None:
         super().__init__()
         if conditioning not in CONDITIONINGS:
-            raise ValueError(
+            raise ConfigError(
                 f"head.conditioning={conditioning!r}: unknown; known: {', '.join(CONDITIONINGS)}"
             )
         if hidden_dim % heads:
-            raise ValueError(f"head.hidden_dim={hidden_dim} must be divisible by head.heads={heads}")
+            raise ConfigError(f"head.hidden_dim={hidden_dim} must be divisible by head.heads={heads}")
         if depth < 1:
-            raise ValueError(f"head.depth={depth}: the Spline-DiT needs at least one block")
+            raise ConfigError(f"head.depth={depth}: the Spline-DiT needs at least one block")
         d = hidden_dim
         self.conditioning = conditioning
         self.hidden_dim, self.depth, self.n_ctrl = d, depth, n_ctrl

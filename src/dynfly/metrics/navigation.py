@@ -21,6 +21,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from dynfly.errors import ConfigError
 from dynfly.metrics.dtw import dtw_ragged
 from dynfly.metrics.episode_mean import EpisodeMean
 from dynfly.metrics.names import NAVIGATION_METRICS
@@ -53,9 +54,9 @@ def navigation_values(
     :data:`~dynfly.metrics.names.NAVIGATION_METRICS` (percent, NE in metres). DTW runs batched over the episodes.
     """
     if eta <= 0:
-        raise ValueError(f"eval.ndtw_eta must be > 0, got {eta}")
+        raise ConfigError(f"eval.ndtw_eta must be > 0, got {eta}")
     if success_radius <= 0:
-        raise ValueError(f"eval.success_radius must be > 0, got {success_radius}")
+        raise ConfigError(f"eval.success_radius must be > 0, got {success_radius}")
     n = len(logs)
     out = {name: np.zeros(n) for name in NAVIGATION_METRICS}
     if n == 0:

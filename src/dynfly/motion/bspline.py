@@ -12,6 +12,7 @@ from __future__ import annotations
 import torch
 from torch import Tensor
 
+from dynfly.errors import ConfigError
 from dynfly.motion.precision import float32_under_autocast
 
 #: fitting methods of :func:`fitting_matrix`.
@@ -29,14 +30,14 @@ def resolve_degree(degree: int | str | None, n_ctrl: int) -> int:
         return min(3, n_ctrl - 1)
     if isinstance(degree, str):
         if not degree.strip().isdigit():
-            raise ValueError(f"head.degree={degree!r}: expected 'auto' or a positive integer")
+            raise ConfigError(f"head.degree={degree!r}: expected 'auto' or a positive integer")
         degree = int(degree)
     if isinstance(degree, bool) or not isinstance(degree, int):
-        raise ValueError(f"head.degree={degree!r}: expected 'auto' or a positive integer")
+        raise ConfigError(f"head.degree={degree!r}: expected 'auto' or a positive integer")
     if degree < 1:
-        raise ValueError(f"head.degree={degree}: the degree must be at least 1")
+        raise ConfigError(f"head.degree={degree}: the degree must be at least 1")
     if degree >= n_ctrl:
-        raise ValueError(
+        raise ConfigError(
             f"head.degree={degree} with head.n_ctrl={n_ctrl}: a clamped B-spline of degree K needs at least "
             f"K + 1 control points, so the degree must be at most n_ctrl - 1 = {n_ctrl - 1} (or 'auto')"
         )
@@ -107,14 +108,14 @@ def fitting_matrix(basis: Tensor, method: str = "pinv", weight: float = 1e-3) ->
     if basis.dim() != 2:
         raise ValueError(f"fitting_matrix: basis must be [T, n_ctrl], got shape {tuple(basis.shape)}")
     if method not in FIT_METHODS:
-        raise ValueError(f"head.fit_method={method!r}: unknown; known methods: {', '.join(FIT_METHODS)}")
+        raise ConfigError(f"head.fit_method={method!r}: unknown; known methods: {', '.join(FIT_METHODS)}")
     phi = basis.detach().to(device="cpu", dtype=torch.float64)
     n_ctrl = phi.shape[1]
     if method == "pinv":
         fit = torch.linalg.pinv(phi)
     else:
         if not weight > 0:
-            raise ValueError(f"head.fit_weight={weight}: method {method!r} needs a positive weight")
+            raise ConfigError(f"head.fit_weight={weight}: method {method!r} needs a positive weight")
         if method == "ridge":
             penalty = torch.eye(n_ctrl, dtype=torch.float64)
         else:
@@ -170,11 +171,13 @@ def decode(ctrl: Tensor, basis: Tensor) -> Tensor:
 
 def _check_n_ctrl(n_ctrl: int) -> None:
     if isinstance(n_ctrl, bool) or not isinstance(n_ctrl, int) or n_ctrl < 2:
-        raise ValueError(f"head.n_ctrl={n_ctrl!r}: a B-spline needs an integer number of control points >= 2")
+        raise ConfigError(
+            f"head.n_ctrl={n_ctrl!r}: a B-spline needs an integer number of control points >= 2"
+        )
 
 
 def _check_horizon(horizon: int) -> None:
     if isinstance(horizon, bool) or not isinstance(horizon, int) or horizon < 2:
-        raise ValueError(
+        raise ConfigError(
             f"horizon={horizon!r}: the basis needs an integer horizon T >= 2 (u_t = t / (T - 1))"
         )

@@ -18,6 +18,8 @@ from collections.abc import Callable
 import torch
 from torch import Tensor
 
+from dynfly.errors import ConfigError
+
 #: fixed-step solvers of :func:`sample` (velocity evaluations per step: euler 1, midpoint 2, heun 2).
 SOLVERS: tuple[str, ...] = ("euler", "midpoint", "heun")
 _EVALS_PER_STEP = {"euler": 1, "midpoint": 2, "heun": 2}
@@ -37,9 +39,9 @@ def target_field(z: Tensor, c: Tensor) -> Tensor:
 def check_solver(method: str, steps: int) -> None:
     """Raise a clear error for an unknown solver or a step count below 1."""
     if method not in SOLVERS:
-        raise ValueError(f"head.solver={method!r}: unknown; known solvers: {', '.join(SOLVERS)}")
+        raise ConfigError(f"head.solver={method!r}: unknown; known solvers: {', '.join(SOLVERS)}")
     if isinstance(steps, bool) or not isinstance(steps, int) or steps < 1:
-        raise ValueError(f"head.steps={steps!r}: the sampler needs an integer number of steps >= 1")
+        raise ConfigError(f"head.steps={steps!r}: the sampler needs an integer number of steps >= 1")
 
 
 def evaluation_times(steps: int, method: str = "euler") -> list[float]:

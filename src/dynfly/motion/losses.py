@@ -24,6 +24,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor
 
+from dynfly.errors import ConfigError
 from dynfly.motion.precision import float32_under_autocast
 
 #: trajectory terms always reported by :meth:`DynamicAwareLoss.terms`.
@@ -91,22 +92,24 @@ class DynamicAwareLoss:
             if value is not None and (
                 isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value)
             ):
-                raise ValueError(f"loss.{name}={value!r}: expected a finite number")
+                raise ConfigError(f"loss.{name}={value!r}: expected a finite number")
             setattr(self, name, None if value is None else float(value))
         self._validate()
 
     def _validate(self) -> None:
         for name in (*TRAJECTORY_TERMS, *EXTRA_TERMS, "alpha", "vel_bound", "acc_bound"):
             if getattr(self, name) < 0:
-                raise ValueError(f"loss.{name}={getattr(self, name)}: weights must be >= 0")
+                raise ConfigError(f"loss.{name}={getattr(self, name)}: weights must be >= 0")
         for name in ("eps", "beta"):
             if getattr(self, name) <= 0:
-                raise ValueError(f"loss.{name}={getattr(self, name)}: must be > 0")
+                raise ConfigError(f"loss.{name}={getattr(self, name)}: must be > 0")
         for limit, weight in (("vel_max", "vel_bound"), ("acc_max", "acc_bound")):
             if getattr(self, limit) is not None and getattr(self, limit) <= 0:
-                raise ValueError(f"loss.{limit}={getattr(self, limit)}: an upper bound must be > 0 (or null)")
+                raise ConfigError(
+                    f"loss.{limit}={getattr(self, limit)}: an upper bound must be > 0 (or null)"
+                )
             if getattr(self, weight) > 0 and getattr(self, limit) is None:
-                raise ValueError(f"loss.{weight}={getattr(self, weight)} needs loss.{limit} (it is null)")
+                raise ConfigError(f"loss.{weight}={getattr(self, weight)} needs loss.{limit} (it is null)")
 
     def config(self) -> dict[str, float | None]:
         """Every constructor argument and its value."""

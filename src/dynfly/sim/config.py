@@ -7,6 +7,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass, field
 
 from dynfly.data.source import SPLITS
+from dynfly.errors import ConfigError
 from dynfly.sim.catalog import CATEGORY_NAMES
 
 DEFAULT_EPISODES: dict[str, int] = {
@@ -66,7 +67,7 @@ class WorldConfig:
         """Raises ValueError naming the offending setting."""
 
         def fail(setting: str, value, why: str) -> None:
-            raise ValueError(f"data.source.{setting}={value!r}: {why}")
+            raise ConfigError(f"data.source.{setting}={value!r}: {why}")
 
         if self.n_maps < 2:
             fail("n_maps", self.n_maps, "need at least 2 maps (one seen, one unseen)")

@@ -19,6 +19,7 @@ from dynfly.console import progress_bar
 from dynfly.data.cache import ArrayCache
 from dynfly.data.episode import Episode, EpisodeDataset
 from dynfly.data.source import SPLITS, check_split, keep_fraction
+from dynfly.errors import ConfigError
 from dynfly.sim.catalog import CATEGORY_NAMES, category_index
 from dynfly.sim.city import City, generate_city
 from dynfly.sim.config import WorldConfig, map_names
@@ -71,7 +72,7 @@ def generate(config: WorldConfig, progress: bool = False) -> tuple[list[City], d
                     config.drone_radius,
                 )
                 if ep is None:
-                    raise ValueError(
+                    raise ConfigError(
                         f"data.source: no valid episode {k} of split {split!r} in map {city.name} "
                         f"(path_length={list(config.path_length)}, map_size={config.map_size}); widen path_length "
                         "or enlarge map_size"

@@ -1,0 +1,167 @@
+"""Settings that used to fail deep inside a run, some only after the whole fit, are checked before anything is trained
+(the eval settings, the data module's counts, the front-end / data pairing, a resume checkpoint, the optimizer and
+the trainer), each with a :class:`ConfigError` that names the setting and its value."""
+
+from __future__ import annotations
+
+import functools
+from pathlib import Path
+
+import pytest
+import torch
+
+from dynfly.build import build_module, build_trainer, check_config
+from dynfly.closed_loop import check_eval_settings
+from dynfly.data.datamodule import DynflyDataModule
+from dynfly.errors import ConfigError, MissingFileError
+from dynfly.train import check_resume_checkpoint
+from helpers import composed
+
+
+@pytest.mark.parametrize(
+    ("override", "message"),
+    [
+        (
+            "eval.splits=[test_seen,test_unseen]",
+            r"eval\.splits: unknown split\(s\) \['test_unseen'\]; known: train, val",
+        ),
+        ("eval.splits=[]", r"eval\.splits=\[\]: expected a non-empty list of splits"),
+        ("eval.splits=test_seen", r"eval\.splits='test_seen': expected a non-empty list"),
+        ("eval.max_steps=0", r"eval\.max_steps=0: expected an integer >= 1$"),
+        ("eval.batch_size=abc", r"eval\.batch_size='abc': expected an integer >= 1$"),
+        ("eval.execute=2.5", r"eval\.execute=2\.5: expected an integer >= 1$"),
+        ("eval.max_episodes=0", r"eval\.max_episodes=0: expected an integer >= 1 \(or null\)"),
+        ("eval.steps=0", r"eval\.steps=0: expected an integer >= 1 \(or null\)"),
+        ("eval.plot_episodes=-1", r"eval\.plot_episodes=-1: expected an integer >= 0$"),
+        ("eval.success_radius=0", r"eval\.success_radius=0: expected a finite number > 0"),
+        ("eval.ndtw_eta=-3.0", r"eval\.ndtw_eta=-3\.0: expected a finite number > 0"),
+        ("eval.stop_distance=inf", r"eval\.stop_distance=inf: expected a finite number > 0"),
+        ("eval.device=tpu", r"eval\.device='tpu': unknown; known: auto, cpu, cuda, cuda:N"),
+    ],
+)
+def test_a_bad_eval_setting_is_named(override: str, message: str, tmp_path: Path) -> None:
+    with composed([override], output_dir=tmp_path) as cfg, pytest.raises(ConfigError, match=message):
+        check_eval_settings(cfg.eval)
+
+
+@pytest.mark.parametrize("config_name", ["train", "eval"])
+def test_the_shipped_eval_settings_pass_and_give_the_device(config_name: str, tmp_path: Path) -> None:
+    with composed(
+        ["eval.max_episodes=3", "eval.steps=4"], config_name=config_name, output_dir=tmp_path
+    ) as cfg:
+        device = check_eval_settings(cfg.eval)
+    assert device == torch.device("cuda" if torch.cuda.is_available() else "cpu")
+
+
+@pytest.mark.parametrize(
+    ("settings", "message"),
+    [
+        ({"batch_size": 0}, r"data\.batch_size=0: expected an integer >= 1"),
+        ({"batch_size": True}, r"data\.batch_size=True: expected an integer >= 1"),
+        ({"eval_batch_size": 0}, r"data\.eval_batch_size=0: expected an integer >= 1"),
+        ({"history": -1}, r"data\.history=-1: expected an integer >= 0"),
+        ({"horizon": 1}, r"data\.horizon=1: expected an integer >= 2"),
+        ({"num_workers": -1}, r"data\.num_workers=-1: expected an integer >= 0"),
+        ({"max_train_samples": 0}, r"data\.max_train_samples=0: expected an integer >= 1"),
+        ({"fraction": 0}, r"data\.fraction=0: the share of the training split to keep, in \(0, 1\]"),
+        ({"fraction": 1.5}, r"data\.fraction=1\.5: the share"),
+        ({"fraction": "all"}, r"data\.fraction='all': the share"),
+    ],
+)
+def test_a_bad_data_module_setting_is_named(settings: dict, message: str) -> None:
+    with pytest.raises(ConfigError, match=message):
+        DynflyDataModule(source=object(), **settings)  # type: ignore[arg-type]
+
+
+def test_the_data_module_keeps_good_settings() -> None:
+    data = DynflyDataModule(source=object(), batch_size=8, fraction=0.25, max_val_samples=None)  # type: ignore[arg-type]
+    assert (data.batch_size, data.eval_batch_size, data.fraction) == (8, 8, 0.25)
+
+
+@pytest.mark.parametrize(
+    ("overrides", "message"),
+    [
+        (
+            ["+experiment=base_dyn", "front_end.history=2"],
+            r"front_end\.history=2 differs from data\.history=4; leave front_end\.history at its default",
+        ),
+        (
+            ["front_end=precomputed"],
+            r"front_end=precomputed reads precomputed context .*'dynfly\.sim\.source\.EmbeddedSource'.*"
+            r"pair it with data=features",
+        ),
+        (
+            ["data=features", "data.source.path=features", "front_end=longfly"],
+            r"data=features holds precomputed context, not the observations "
+            r"front_end\._target_='dynfly\.front_ends\.longfly\.LongFlyFrontEnd'.*front_end=precomputed",
+        ),
+    ],
+)
+def test_a_front_end_that_cannot_read_the_data_is_named(
+    overrides: list[str], message: str, tmp_path: Path
+) -> None:
+    with composed(overrides, output_dir=tmp_path) as cfg, pytest.raises(ConfigError, match=message):
+        check_config(cfg)
+
+
+def test_matching_front_ends_and_data_pass(tmp_path: Path) -> None:
+    for overrides in (
+        ["data=features", "data.source.path=features", "front_end=precomputed"],
+        ["+experiment=base_dyn"],
+        ["front_end=spatialfly"],
+    ):
+        with composed(overrides, output_dir=tmp_path) as cfg:
+            check_config(cfg)
+
+
+@pytest.fixture(scope="module")
+def small_module(tmp_path_factory: pytest.TempPathFactory):
+    with composed(["+experiment=base_dyn", "debug=fast"], output_dir=tmp_path_factory.mktemp("run")) as cfg:
+        return build_module(cfg)
+
+
+def test_a_resume_checkpoint_is_checked_before_the_fit(small_module, tmp_path: Path) -> None:
+    check_resume_checkpoint(None, small_module)
+    check_resume_checkpoint("last", small_module)  # Lightning's own value: left to Lightning
+    good = tmp_path / "good.ckpt"
+    torch.save({"state_dict": small_module.state_dict()}, good)
+    check_resume_checkpoint(str(good), small_module)
+
+    missing = tmp_path / "absent.ckpt"
+    with pytest.raises(
+        MissingFileError, match=r"^ckpt_path='.*absent\.ckpt': no such checkpoint file$"
+    ) as info:
+        check_resume_checkpoint(str(missing), small_module)
+    assert isinstance(info.value, FileNotFoundError) and isinstance(info.value, ConfigError)
+    with pytest.raises(ConfigError, match=r"ckpt_path='.*': a directory; name the checkpoint file in it"):
+        check_resume_checkpoint(str(tmp_path), small_module)
+
+    state = dict(small_module.state_dict())
+    key = next(k for k in state if k.startswith("head.") and state[k].ndim == 2)
+    state[key] = torch.zeros(state[key].shape[0] + 1, state[key].shape[1])
+    del state[next(k for k in state if k.startswith("front_end."))]
+    other = tmp_path / "other.ckpt"
+    torch.save({"state_dict": state}, other)
+    with pytest.raises(ConfigError) as info:
+        check_resume_checkpoint(str(other), small_module)
+    message = str(info.value)
+    assert message.startswith(f"ckpt_path={str(other)!r}: the weights do not fit this MotionModule")
+    assert "missing ['front_end." in message
+    shape = tuple(small_module.state_dict()[key].shape)
+    assert f"{key}: checkpoint {(shape[0] + 1, shape[1])} vs model {shape}" in message
+
+
+def test_a_bad_optimizer_setting_is_named_when_the_fit_builds_it(small_module) -> None:
+    small_module.optimizer_factory = functools.partial(torch.optim.AdamW, lr="abc", weight_decay=0.01)
+    with pytest.raises(
+        ConfigError, match=r"^optim: cannot build AdamW with \{'lr': 'abc', 'weight_decay': 0\.01\}: "
+    ):
+        small_module.configure_optimizers()
+
+
+def test_a_bad_trainer_setting_is_named(tmp_path: Path) -> None:
+    with (
+        composed(["debug=fast", "trainer.gradient_clip_algorithm=sideways"], output_dir=tmp_path) as cfg,
+        pytest.raises(ConfigError, match=r"^trainer: cannot build 'lightning\.pytorch\.Trainer'.*sideways"),
+    ):
+        build_trainer(cfg, logger=False)
