@@ -117,7 +117,17 @@ def test_a_multirun_records_each_failing_job_as_failed(tmp_path: Path) -> None:
 
 def test_reported_errors_in_process(capsys: pytest.CaptureFixture) -> None:
     """Outside a Hydra run (a single run): dynfly's errors become one line and status 1; others pass through."""
-    for error in (ConfigError("x.y=3: too big"), NonFiniteError("step 4: loss term 'vel' is nan")):
+    from dynfly.data.openuav import OpenUAVFormatError
+    from dynfly.errors import MissingFileError
+
+    for error in (
+        ConfigError("x.y=3: too big"),
+        NonFiniteError("step 4: loss term 'vel' is nan"),
+        OpenUAVFormatError(
+            "a/b/merged_data.json", "trajectory_raw_detailed[3].orientation", "zero quaternion"
+        ),
+        MissingFileError("ckpt_path='x.ckpt': no such checkpoint file"),
+    ):
         with pytest.raises(SystemExit) as stop, reported_errors("dynfly.train"):
             raise error
         assert stop.value.code == 1

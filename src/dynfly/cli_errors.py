@@ -1,8 +1,9 @@
 """How the entry points report a bad setting: one line naming it, exit status 1, the reason in the run's log file.
 
-dynfly's own errors (:class:`~dynfly.errors.ConfigError`, :class:`~dynfly.errors.NonFiniteError`,
-:class:`~dynfly.plugins.errors.PluginError`) already name the setting, its value and why; a traceback around them
-only buries the message. :func:`reported_errors` wraps the body of a Hydra task function:
+dynfly's own errors (:class:`~dynfly.errors.ConfigError`, :class:`~dynfly.errors.DataError`,
+:class:`~dynfly.errors.NonFiniteError`, :class:`~dynfly.plugins.errors.PluginError`) already name the setting or
+file, its value and why; a traceback around them only buries the message. :func:`reported_errors` wraps the body
+of a Hydra task function:
 
 - single run: the message goes to the job's log file (``train.log``) and to stderr as one line, and the process
   exits with status 1;
@@ -22,7 +23,7 @@ from contextlib import contextmanager
 
 from hydra.errors import CompactHydraException
 
-from dynfly.errors import ConfigError, NonFiniteError
+from dynfly.errors import ConfigError, DataError, NonFiniteError
 
 log = logging.getLogger(__name__)
 
@@ -35,7 +36,7 @@ def user_errors() -> tuple[type[BaseException], ...]:
     """The exceptions whose message is the whole story (a bad setting, file or value, named in the message)."""
     from dynfly.plugins.errors import PluginError
 
-    return (ConfigError, NonFiniteError, PluginError)
+    return (ConfigError, DataError, NonFiniteError, PluginError)
 
 
 def full_error() -> bool:

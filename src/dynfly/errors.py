@@ -7,6 +7,10 @@ class ConfigError(ValueError):
     """A configuration value that cannot work (names the key, the value and why)."""
 
 
+class DataError(ValueError):
+    """A data file that cannot be used: names the file, the field and the offending value."""
+
+
 class NonFiniteError(FloatingPointError):
     """A NaN or Inf in a batch or a loss term (names the step, the key or term, and where it came from)."""
 

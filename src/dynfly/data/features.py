@@ -42,7 +42,7 @@ from torch.utils.data import Dataset
 from dynfly.data import schema
 from dynfly.data.episode import Episode
 from dynfly.data.source import check_split, keep_fraction
-from dynfly.errors import ConfigError, MissingFileError
+from dynfly.errors import ConfigError, DataError, MissingFileError
 
 FORMAT, VERSION = "dynfly-features", 1
 MANIFEST = "manifest.json"
@@ -154,15 +154,15 @@ class FeaturesSource:
         try:
             manifest = json.loads(manifest_path.read_text())
         except json.JSONDecodeError as exc:
-            raise ValueError(f"{manifest_path}: bad json ({exc})") from exc
+            raise DataError(f"{manifest_path}: bad json ({exc})") from exc
         if manifest.get("format") != FORMAT or manifest.get("version") != VERSION:
-            raise ValueError(
+            raise DataError(
                 f"{manifest_path}: format {manifest.get('format')!r} version {manifest.get('version')!r}; "
                 f"expected {FORMAT!r} version {VERSION}"
             )
         for key in ("horizon", "context_shape", "splits"):
             if key not in manifest:
-                raise ValueError(f"{manifest_path}: field {key!r} missing")
+                raise DataError(f"{manifest_path}: field {key!r} missing")
         _check_manifest(manifest_path, manifest)
         self.manifest = manifest
         self.horizon = int(manifest["horizon"])
@@ -195,7 +195,7 @@ class FeaturesSource:
                 keys = set(f.keys())
                 missing = [k for k in FIELDS if k not in keys]
                 if missing:
-                    raise ValueError(f"{file}: tensors {missing} missing (has {sorted(keys)})")
+                    raise DataError(f"{file}: tensors {missing} missing (has {sorted(keys)})")
                 shard = {k: f.get_tensor(k) for k in FIELDS}
                 shard_ids = json.loads((f.metadata() or {}).get("episode_ids", "[]"))
             self._check_shard(file, shard, len(shard_ids))
@@ -224,9 +224,9 @@ class FeaturesSource:
         }
         for k, shape in expected.items():
             if tuple(shard[k].shape) != shape:
-                raise ValueError(f"{file}: tensor {k!r} has shape {tuple(shard[k].shape)}, expected {shape}")
+                raise DataError(f"{file}: tensor {k!r} has shape {tuple(shard[k].shape)}, expected {shape}")
         if n and (int(shard[schema.EPISODE].min()) < 0 or int(shard[schema.EPISODE].max()) >= n_ids):
-            raise ValueError(f"{file}: 'episode' indexes outside its {n_ids} episode_ids")
+            raise DataError(f"{file}: 'episode' indexes outside its {n_ids} episode_ids")
 
     def dataset(self, split: str, horizon: int, history: int, fraction: float = 1.0) -> Dataset:
         check_split(split)
@@ -258,14 +258,14 @@ def _check_manifest(path: Path, manifest: dict) -> None:
     """The manifest's ``horizon``, ``context_shape`` and ``splits`` have the format's types, or a clear error."""
     horizon, shape, splits = manifest["horizon"], manifest["context_shape"], manifest["splits"]
     if not _positive_int(horizon):
-        raise ValueError(f"{path}: field 'horizon' must be a positive integer, got {horizon!r}")
+        raise DataError(f"{path}: field 'horizon' must be a positive integer, got {horizon!r}")
     if not (isinstance(shape, list) and len(shape) in (1, 2) and all(_positive_int(s) for s in shape)):
         empty = " (no sample was exported)" if shape is None else ""
-        raise ValueError(f"{path}: field 'context_shape' must be [D] or [M, D], got {shape!r}{empty}")
+        raise DataError(f"{path}: field 'context_shape' must be [D] or [M, D], got {shape!r}{empty}")
     if not (
         isinstance(splits, dict)
         and all(isinstance(v, list) and all(isinstance(n, str) for n in v) for v in splits.values())
     ):
-        raise ValueError(
+        raise DataError(
             f"{path}: field 'splits' must map split names to lists of shard files, got {splits!r}"
         )

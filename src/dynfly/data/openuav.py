@@ -43,7 +43,7 @@ import torch.nn.functional as F
 from dynfly.data import schema
 from dynfly.data.episode import Episode, EpisodeDataset
 from dynfly.data.source import check_split, held_out, keep_fraction
-from dynfly.errors import ConfigError, MissingFileError
+from dynfly.errors import ConfigError, DataError, MissingFileError
 
 log = logging.getLogger(__name__)
 
@@ -58,7 +58,7 @@ DEFAULT_UNSEEN_MAPS: tuple[str, ...] = ("Carla_Town03", "ModularPark")
 VIEW_FOLDERS: dict[str, str] = {v: f"{v}camera" for v in schema.VIEWS}
 
 
-class OpenUAVFormatError(ValueError):
+class OpenUAVFormatError(DataError):
     """A record of the OpenUAV tree that cannot be read: names the file, the field and the offending value."""
 
     def __init__(self, file: str | Path, field: str, reason: str) -> None:
