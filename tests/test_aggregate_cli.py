@@ -94,19 +94,17 @@ def test_a_sweep_where_every_job_failed_still_gets_its_table(tmp_path: Path) -> 
 
 @pytest.mark.parametrize("kind", ["absent", "not a sweep"])
 def test_a_folder_that_is_not_a_sweep_is_one_line_and_status_1(
-    tmp_path: Path, capsys: pytest.CaptureFixture, kind: str
+    tmp_path: Path, capsys: pytest.CaptureFixture, monkeypatch: pytest.MonkeyPatch, kind: str
 ) -> None:
+    """In process the line is the ``SystemExit`` message, which Python prints to stderr with status 1."""
+    monkeypatch.delenv("HYDRA_FULL_ERROR", raising=False)
     target = tmp_path / "nowhere" if kind == "absent" else tmp_path
-    assert main([str(target)]) == 1
-    captured = capsys.readouterr()
-    lines = captured.err.strip().splitlines()
-    assert (
-        len(lines) == 1
-        and str(target) in lines[0]
-        and lines[0].startswith("python -m dynfly.aggregate: error:")
-    )
-    assert ("no such directory" if kind == "absent" else "no multirun.yaml") in lines[0]
-    assert "Traceback" not in captured.err + captured.out
+    with pytest.raises(SystemExit) as stop:
+        main([str(target)])
+    line = str(stop.value.code)
+    assert "\n" not in line and str(target) in line and line.startswith("python -m dynfly.aggregate: error:")
+    assert ("no such directory" if kind == "absent" else "no multirun.yaml") in line
+    assert not capsys.readouterr().out
 
 
 def test_the_module_exits_1_on_a_missing_folder(tmp_path: Path) -> None:
@@ -127,12 +125,13 @@ def test_a_misspelt_table_block_is_one_line_and_status_1(
     multirun.dynfly_table = {"name": "seeds", "tabels": [{"splits": ["test_unseen"]}]}
     OmegaConf.save(multirun, sweep / "multirun.yaml")
     monkeypatch.delenv("HYDRA_FULL_ERROR", raising=False)
-    assert main([str(sweep), "--no-figure"]) == 1
-    captured = capsys.readouterr()
-    assert captured.err.strip().splitlines() == [
+    with pytest.raises(SystemExit) as stop:
+        main([str(sweep), "--no-figure"])
+    assert stop.value.code == (
         "python -m dynfly.aggregate: error: dynfly_table: unknown keys ['tabels']; "
         "known: ['dataset', 'figure', 'name', 'rows', 'tables']"
-    ]
+    )
+    assert not capsys.readouterr().err
     monkeypatch.setenv("HYDRA_FULL_ERROR", "1")
     with pytest.raises(ValueError, match="tabels"):
         main([str(sweep), "--no-figure"])

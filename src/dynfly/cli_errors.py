@@ -79,3 +79,17 @@ def reported_errors(prog: str) -> Iterator[None]:
         log_to_files(logger, message)
         print(f"{prog}: error: {message}", file=sys.stderr, flush=True)
         raise SystemExit(1) from exc
+
+
+@contextmanager
+def plain_errors(prog: str) -> Iterator[None]:
+    """The same rule for the entry points that are not Hydra apps (``dynfly.aggregate``, ``dynfly.export``): a
+    dynfly error raised in the block leaves as ``SystemExit("<prog>: error: <message>")``, which Python prints to
+    stderr as one line with exit status 1 (an in-process caller catches it); ``HYDRA_FULL_ERROR=1`` keeps the
+    original exception."""
+    try:
+        yield
+    except user_errors() as exc:
+        if full_error():
+            raise
+        raise SystemExit(f"{prog}: error: {exc}") from exc

@@ -229,9 +229,9 @@ def main(argv: list[str] | None = None) -> Path:
     for key in ("ckpt_path", "out"):
         if args.get(key) is None:
             raise SystemExit(f"dynfly.export: {key}=... is required (--help: usage)")
-    from dynfly.cli_errors import full_error, user_errors
+    from dynfly.cli_errors import plain_errors
 
-    try:
+    with plain_errors("dynfly.export"):
         format = resolve_format(args.out, args.get("format"))  # before the checkpoint is read
         layer = MotionLayer.from_checkpoint(args.ckpt_path)
         tokens = args.get("tokens")
@@ -246,10 +246,6 @@ def main(argv: list[str] | None = None) -> Path:
             tokens=tokens,
             opset=int(args.get("opset", 17)),
         )
-    except user_errors() as exc:
-        if full_error():
-            raise
-        raise SystemExit(f"dynfly.export: error: {exc}") from exc
     print(f"dynfly.export: wrote {path} ({format})")
     return path
 

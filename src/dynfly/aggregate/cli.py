@@ -10,27 +10,22 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from dynfly.aggregate.run import Aggregate, aggregate, print_aggregate
-from dynfly.cli_errors import full_error, user_errors
+from dynfly.cli_errors import plain_errors
+from dynfly.errors import ConfigError
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Exit status 0, or 1 with one line on stderr for a bad sweep folder or table block (a traceback with
-    ``HYDRA_FULL_ERROR=1``)."""
+    """The exit status (0, or the worst of the ``--run`` reruns'); a bad sweep folder or table block leaves as
+    ``SystemExit`` with one line for stderr and status 1 (a traceback with ``HYDRA_FULL_ERROR=1``)."""
     parser = _parser()
     args = parser.parse_args(argv)
     if args.run and not args.rerun_missing:
         parser.error("--run needs --rerun-missing")
-    problem = _not_a_sweep(args.sweep_dir)
-    if problem:
-        print(f"{parser.prog}: error: {problem}", file=sys.stderr)
-        return 1
-    try:
+    with plain_errors(parser.prog):
+        problem = _not_a_sweep(args.sweep_dir)
+        if problem:
+            raise ConfigError(problem)
         return _aggregate_and_report(args)
-    except user_errors() as exc:
-        if full_error():
-            raise
-        print(f"{parser.prog}: error: {exc}", file=sys.stderr)
-        return 1
 
 
 def _parser() -> argparse.ArgumentParser:
