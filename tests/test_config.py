@@ -6,6 +6,7 @@ import pytest
 from hydra.utils import instantiate
 
 from dynfly.build import build_datamodule, build_front_end, build_head, build_module, check_config
+from dynfly.closed_loop import check_eval_settings
 from dynfly.errors import ConfigError
 from helpers import composed, options
 
@@ -29,6 +30,7 @@ def test_every_front_end_builds(front_end: str, tmp_path) -> None:
 def test_every_experiment_builds_a_module(experiment: str, tmp_path) -> None:
     with composed([f"+experiment={experiment}", "debug=fast"], output_dir=tmp_path) as cfg:
         module = build_module(cfg)
+        check_eval_settings(cfg.eval)
         assert cfg.task_name == experiment
         assert module.config["horizon"] == cfg.horizon
 

@@ -91,9 +91,15 @@ def test_every_swept_variant_is_exactly_one_named_row(name: str) -> None:
 
 @pytest.mark.parametrize("name", sorted(EXPECTED))
 def test_every_job_composes(name: str) -> None:
+    """...to the variant it names, and passes the checks ``dynfly.train`` runs before it builds anything."""
+    from dynfly.build import check_config
+    from dynfly.closed_loop import check_eval_settings
+
     jobs = expected_jobs(compose_sweep(name))
     for job in jobs[::3]:  # one seed of each variant: seeds differ only in `seed`
         cfg = compose_sweep(name, list(job))
+        check_config(cfg)
+        check_eval_settings(cfg.eval)
         for override in job:
             key, value = split_override(override)
             if key in ("experiment", "variant", "loss", "head", "front_end"):
