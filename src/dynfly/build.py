@@ -108,6 +108,11 @@ def build_datamodule(cfg: DictConfig):
     return _instantiate(cfg.data, "data")
 
 
+def build_source(cfg: DictConfig):
+    """The data source of ``cfg.data.source`` alone (no data module); errors name ``data.source``."""
+    return _instantiate(cfg.data.source, "data.source")
+
+
 def build_trainer(cfg: DictConfig, **kwargs: Any):
     """The Lightning ``Trainer`` of ``cfg.trainer`` (``kwargs``: its loggers and callbacks); a bad setting is one
     :class:`ConfigError` naming it."""

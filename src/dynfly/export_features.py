@@ -13,15 +13,16 @@ from __future__ import annotations
 import logging
 import sys
 from pathlib import Path
+from typing import Any
 
 import torch
-from hydra.utils import instantiate
 from omegaconf import OmegaConf
 from torch.utils.data import DataLoader
 
 from dynfly.data import schema
 from dynfly.data.features import FeaturesWriter
 from dynfly.data.source import SPLITS, check_split
+from dynfly.errors import ConfigError
 from dynfly.front_ends.base import FrontEnd
 from dynfly.motion_layer import MotionLayer
 
@@ -72,37 +73,63 @@ def export_features(
     return writer.close()
 
 
+PROG = "dynfly.export_features"
+
+
 def main(argv: list[str] | None = None) -> Path:
-    args = OmegaConf.from_cli(list(sys.argv[1:] if argv is None else argv))
-    for key in ("ckpt_path", "out"):
-        if args.get(key) is None:
-            raise SystemExit(f"dynfly.export_features: {key}=... is required")
-    ckpt_path, out = str(args.pop("ckpt_path")), str(args.pop("out"))
-    splits = args.pop("splits", None)
-    batch_size = int(args.pop("batch_size", 256))
-    layer = MotionLayer.from_checkpoint(ckpt_path, with_front_end=True)
-    cfg = OmegaConf.merge(OmegaConf.create(layer.config), args)
-    if "data" not in cfg or "source" not in cfg.data:
-        raise SystemExit(
-            "dynfly.export_features: the checkpoint's config has no data.source to read samples from"
+    """``key=value`` arguments as in the module doc; ``-h`` / ``--help`` prints it. A missing or bad argument, a
+    missing or foreign checkpoint, or an unknown split exits with status 1 and one line naming it
+    (``HYDRA_FULL_ERROR=1``: the traceback, as for the Hydra entry points)."""
+    from dynfly.build import build_source
+    from dynfly.cli_errors import plain_errors
+
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if any(a in ("-h", "--help", "help") for a in argv):
+        print(__doc__.strip())
+        raise SystemExit(0)
+    with plain_errors(PROG):
+        args = OmegaConf.from_cli(argv)
+        for key in ("ckpt_path", "out"):
+            if args.get(key) is None:
+                raise ConfigError(f"{key}=... is required (--help: usage)")
+        ckpt_path, out = str(args.pop("ckpt_path")), str(args.pop("out"))
+        splits = split_names(args.pop("splits", None))
+        batch_size = args.pop("batch_size", 256)
+        if isinstance(batch_size, bool) or not isinstance(batch_size, int) or batch_size < 1:
+            raise ConfigError(f"batch_size={batch_size!r}: expected an integer >= 1")
+        layer = MotionLayer.from_checkpoint(ckpt_path, with_front_end=True)
+        cfg = OmegaConf.merge(OmegaConf.create(layer.config), args)
+        if "data" not in cfg or "source" not in cfg.data:
+            raise ConfigError(
+                f"ckpt_path={ckpt_path!r}: the run's config has no data.source to read samples from"
+            )
+        source = build_source(cfg)
+        path = export_features(
+            layer.front_end,  # type: ignore[arg-type]  # loaded with_front_end=True
+            source,
+            out,
+            splits,
+            horizon=int(cfg.horizon),
+            history=int(cfg.data.get("history", 4)),
+            batch_size=batch_size,
+            info={"checkpoint": ckpt_path, "source": getattr(source, "name", "")},
         )
-    source = instantiate(cfg.data.source)
-    if splits is None:
-        splits = list(SPLITS)
-    elif isinstance(splits, str):
-        splits = [s.strip() for s in splits.split(",") if s.strip()]
-    path = export_features(
-        layer.front_end,  # type: ignore[arg-type]  # loaded with_front_end=True
-        source,
-        out,
-        [str(s) for s in splits],
-        horizon=int(cfg.horizon),
-        history=int(cfg.data.get("history", 4)),
-        batch_size=batch_size,
-        info={"checkpoint": ckpt_path, "source": getattr(source, "name", "")},
-    )
-    print(f"dynfly.export_features: wrote {path}")
+    print(f"{PROG}: wrote {path}")
     return path
+
+
+def split_names(splits: Any) -> list[str]:
+    """The ``splits`` argument (None: every split; ``train,val`` or ``[train,val]``) as a checked list."""
+    if splits is None:
+        return list(SPLITS)
+    names = [s.strip() for s in splits.split(",")] if isinstance(splits, str) else [str(s) for s in splits]
+    names = [s for s in names if s]
+    unknown = [s for s in names if s not in SPLITS]
+    if unknown:
+        raise ConfigError(f"splits={splits!r}: unknown split(s) {unknown}; known: {', '.join(SPLITS)}")
+    if not names:
+        raise ConfigError(f"splits={splits!r}: names no split; known: {', '.join(SPLITS)}")
+    return names
 
 
 if __name__ == "__main__":
