@@ -138,8 +138,23 @@ def test_inference_settings_on_a_built_head_name_what_cannot_work(tmp_path) -> N
         apply_inference_settings(dit, {"dtype": "float16"})
     with pytest.raises(ConfigError, match=r"inference.graphs=True: unknown setting; known: dtype"):
         apply_inference_settings(dit, {"graphs": True})
+    for value in ("maybe", 1, "false"):  # bool() of each is True
+        with pytest.raises(ConfigError, match=rf"inference.cuda_graph={value!r}: expected true or false"):
+            apply_inference_settings(dit, {"cuda_graph": value})
+    assert dit.cuda_graph is False
     with composed(["head=mlp"], output_dir=tmp_path) as cfg:
         mlp = build_head(cfg)
     with pytest.raises(ConfigError, match=r"inference.dtype='bfloat16': the MLPHead has no inference_dtype"):
         apply_inference_settings(mlp, {"dtype": "bfloat16"})
     assert apply_inference_settings(mlp, {"dtype": None}) == {}  # nothing asked, nothing checked
+
+
+def test_a_fast_path_switch_that_is_not_a_boolean_is_named(tmp_path) -> None:
+    with (
+        composed(["head=spline_dit", "inference.torch_compile=yes please"], output_dir=tmp_path) as cfg,
+        pytest.raises(
+            ConfigError,
+            match=r"head.torch_compile \(inference.torch_compile\)='yes please': expected true or false",
+        ),
+    ):
+        build_head(cfg)

@@ -12,6 +12,7 @@ from hydra.errors import InstantiationException
 from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
 
+from dynfly.checks import flag
 from dynfly.errors import ConfigError
 from dynfly.front_ends.base import FrontEnd
 from dynfly.heads.base import TrajectoryHead
@@ -136,7 +137,7 @@ def build_module(cfg: DictConfig):
         optimizer=optimizer,
         scheduler=scheduler,
         scheduler_interval=interval,
-        detach_target=bool(cfg.front_end.get("detach_target", True)),
+        detach_target=flag("front_end.detach_target", cfg.front_end.get("detach_target", True)),
         eval_steps=cfg.eval.get("steps"),
         config=resolved_config(cfg),
     )

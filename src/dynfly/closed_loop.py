@@ -11,6 +11,7 @@ import torch
 from omegaconf import DictConfig
 from torch import Tensor
 
+from dynfly.checks import count, positive
 from dynfly.errors import ConfigError
 
 log = logging.getLogger(__name__)
@@ -70,16 +71,9 @@ def check_eval_settings(eval_cfg: DictConfig) -> torch.device:
     if unknown:
         raise ConfigError(f"eval.splits: unknown split(s) {unknown}; known: {', '.join(SPLITS)}")
     for name, least, optional in EVAL_COUNTS:
-        value = eval_cfg.get(name)
-        if value is None and optional:
-            continue
-        if isinstance(value, bool) or not isinstance(value, int) or value < least:
-            none = " (or null)" if optional else ""
-            raise ConfigError(f"eval.{name}={value!r}: expected an integer >= {least}{none}")
+        count(f"eval.{name}", eval_cfg.get(name), least, optional)
     for name in EVAL_DISTANCES:
-        value = eval_cfg.get(name)
-        if isinstance(value, bool) or not isinstance(value, int | float) or not 0 < value < float("inf"):
-            raise ConfigError(f"eval.{name}={value!r}: expected a finite number > 0")
+        positive(f"eval.{name}", eval_cfg.get(name))
     return closed_loop_device(eval_cfg.get("device"))
 
 

@@ -19,6 +19,7 @@ import torch
 from omegaconf import OmegaConf
 from torch.utils.data import DataLoader
 
+from dynfly.checks import count
 from dynfly.data import schema
 from dynfly.data.features import FeaturesWriter
 from dynfly.data.source import SPLITS, check_split
@@ -94,9 +95,7 @@ def main(argv: list[str] | None = None) -> Path:
                 raise ConfigError(f"{key}=... is required (--help: usage)")
         ckpt_path, out = str(args.pop("ckpt_path")), str(args.pop("out"))
         splits = split_names(args.pop("splits", None))
-        batch_size = args.pop("batch_size", 256)
-        if isinstance(batch_size, bool) or not isinstance(batch_size, int) or batch_size < 1:
-            raise ConfigError(f"batch_size={batch_size!r}: expected an integer >= 1")
+        batch_size = count("batch_size", args.pop("batch_size", 256), 1)
         layer = MotionLayer.from_checkpoint(ckpt_path, with_front_end=True)
         cfg = OmegaConf.merge(OmegaConf.create(layer.config), args)
         if "data" not in cfg or "source" not in cfg.data:

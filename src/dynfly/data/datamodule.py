@@ -5,6 +5,7 @@ from __future__ import annotations
 import lightning.pytorch as pl
 from torch.utils.data import DataLoader, Dataset
 
+from dynfly.checks import count
 from dynfly.data.source import DataSource
 from dynfly.errors import ConfigError
 
@@ -33,15 +34,14 @@ class DynflyDataModule(pl.LightningDataModule):
             ("history", history, 0),
             ("batch_size", batch_size, 1),
         ):
-            _check_count(name, value, least)
-        _check_count("num_workers", num_workers, 0)
+            count(f"data.{name}", value, least)
+        count("data.num_workers", num_workers, 0)
         for name, value in (
             ("eval_batch_size", eval_batch_size),
             ("max_train_samples", max_train_samples),
             ("max_val_samples", max_val_samples),
         ):
-            if value is not None:
-                _check_count(name, value, 1)
+            count(f"data.{name}", value, 1, optional=True)
         if isinstance(fraction, bool) or not isinstance(fraction, int | float) or not 0.0 < fraction <= 1.0:
             raise ConfigError(
                 f"data.fraction={fraction!r}: the share of the training split to keep, in (0, 1]"
@@ -88,9 +88,3 @@ class DynflyDataModule(pl.LightningDataModule):
 
     def val_dataloader(self) -> DataLoader:
         return self._loader("val", False, self.eval_batch_size)
-
-
-def _check_count(name: str, value: object, least: int) -> None:
-    """``data.<name>`` must be an integer >= ``least`` (a ConfigError names it)."""
-    if isinstance(value, bool) or not isinstance(value, int) or value < least:
-        raise ConfigError(f"data.{name}={value!r}: expected an integer >= {least}")

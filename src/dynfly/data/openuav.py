@@ -40,6 +40,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
+from dynfly.checks import flag
 from dynfly.data import schema
 from dynfly.data.episode import Episode, EpisodeDataset
 from dynfly.data.source import check_split, held_out, keep_fraction
@@ -161,7 +162,9 @@ class OpenUAVSource:
         self.split_files = files
         held_out([], val_holdout)  # validates it early
         self.val_holdout = float(val_holdout)
-        self.strict, self.load_depth, self.load_rgb = bool(strict), bool(load_depth), bool(load_rgb)
+        self.strict = flag("data.source.strict", strict)
+        self.load_depth = flag("data.source.load_depth", load_depth)
+        self.load_rgb = flag("data.source.load_rgb", load_rgb)
         self.unseen_maps = tuple(unseen_maps)
         size = (view_size, view_size) if isinstance(view_size, int) else tuple(int(s) for s in view_size)
         if len(size) != 2 or min(size) < 1:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from torch import Tensor
 
+from dynfly.checks import flag
 from dynfly.data import schema
 from dynfly.errors import ConfigError
 from dynfly.front_ends.base import FrontEnd, intent_loss
@@ -45,9 +46,9 @@ class LearnedFrontEnd(FrontEnd):
         if intent_weight < 0:
             raise ConfigError(f"front_end.intent_weight must be >= 0, got {intent_weight!r}")
         self.context_dim = int(context_dim)
-        self.context_tokens = bool(context_tokens)
+        self.context_tokens = flag("front_end.context_tokens", context_tokens)
         self.intent_weight, self.intent_kind = float(intent_weight), intent_loss
-        self.detach_target = bool(detach_target)
+        self.detach_target = flag("front_end.detach_target", detach_target)
         self.checkpoint = checkpoint
 
     def finish_init(self) -> None:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from torch import Tensor
 
+from dynfly.checks import flag
 from dynfly.data import schema
 from dynfly.errors import ConfigError
 from dynfly.front_ends.base import FrontEnd
@@ -20,7 +21,7 @@ class PrecomputedFrontEnd(FrontEnd):
     def __init__(self, context_dim: int = 128, detach_target: bool = True, freeze: bool = False) -> None:
         super().__init__(freeze=freeze)
         self.context_dim = int(context_dim)
-        self.detach_target = bool(detach_target)
+        self.detach_target = flag("front_end.detach_target", detach_target)
 
     def forward(self, batch: dict[str, Tensor]) -> Intent:
         for key in (schema.CONTEXT, schema.PRED_TARGET):

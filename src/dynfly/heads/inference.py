@@ -13,6 +13,7 @@ from typing import Any
 import torch
 from torch import nn
 
+from dynfly.checks import flag
 from dynfly.errors import ConfigError
 
 #: accepted values of ``inference.dtype`` (a head's ``inference_dtype``)
@@ -47,7 +48,7 @@ def apply_inference_settings(head: nn.Module, settings: Mapping[str, Any] | None
             )
         if key == "dtype" and value not in INFERENCE_DTYPES:
             raise ConfigError(f"inference.dtype={value!r}: unknown; known: {', '.join(INFERENCE_DTYPES)}")
-        value = str(value) if key == "dtype" else bool(value)
+        value = str(value) if key == "dtype" else flag(f"inference.{key}", value)
         setattr(head, attribute, value)
         applied[key] = value
     return applied

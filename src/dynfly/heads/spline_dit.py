@@ -31,6 +31,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
+from dynfly.checks import flag
 from dynfly.errors import ConfigError
 from dynfly.heads.base import TrajectoryHead, check_expert, head_inputs
 from dynfly.heads.graphed_sampler import GraphedSampler
@@ -89,8 +90,9 @@ class SplineDiTHead(TrajectoryHead):
         self.horizon, self.context_dim, self.n_ctrl = horizon, context_dim, n_ctrl
         self.degree = bspline.resolve_degree(degree, n_ctrl)
         self.steps, self.solver = steps, solver
-        self.inference_dtype, self.cuda_graph = inference_dtype, bool(cuda_graph)
-        self.torch_compile = bool(torch_compile)
+        self.inference_dtype = inference_dtype
+        self.cuda_graph = flag("head.cuda_graph (inference.cuda_graph)", cuda_graph)
+        self.torch_compile = flag("head.torch_compile (inference.torch_compile)", torch_compile)
         self.dyn_loss = dyn_loss if dyn_loss is not None else DynamicAwareLoss()
         basis = bspline.basis_matrix(n_ctrl, self.degree, horizon)
         self.register_buffer("basis", basis, persistent=False)
