@@ -83,7 +83,7 @@ def test_the_data_module_keeps_good_settings() -> None:
     [
         (
             ["+experiment=base_dyn", "front_end.history=2"],
-            r"front_end\.history=2 differs from data\.history=4; leave front_end\.history at its default",
+            r"front_end\.history=2 differs from data\.history=4; leave it at its default, \$\{data\.history\}",
         ),
         (
             ["front_end=precomputed"],

@@ -38,8 +38,15 @@ def check_config(cfg: DictConfig) -> None:
     if horizon is None or int(horizon) < 2:
         raise ConfigError(f"horizon must be an integer >= 2 (a trajectory needs two points), got {horizon!r}")
     _same(cfg, "head.horizon", "data.horizon", "set the top-level `horizon`")
-    _same(cfg, "front_end.history", "data.history", "leave front_end.history at its default, ${data.history}")
+    if _built_in(OmegaConf.select(cfg, "front_end._target_")):  # a plugin's `history` may mean something else
+        _same(cfg, "front_end.history", "data.history", "leave it at its default, ${data.history}")
     _check_front_end_reads_data(cfg)
+
+
+def _built_in(target: object) -> bool:
+    from dynfly.plugins import origin_of
+
+    return target is not None and origin_of(str(target)) == "built-in"
 
 
 def _same(cfg: DictConfig, key: str, data_key: str, fix: str) -> None:
@@ -51,8 +58,6 @@ def _same(cfg: DictConfig, key: str, data_key: str, fix: str) -> None:
 def _check_front_end_reads_data(cfg: DictConfig) -> None:
     """``front_end=precomputed`` reads the context that only ``data=features`` batches hold; a built-in front-end
     with an encoder reads the observations that ``data=features`` batches do not hold."""
-    from dynfly.plugins import origin_of
-
     front_end = str(OmegaConf.select(cfg, "front_end._target_", default=""))
     source = str(OmegaConf.select(cfg, "data.source._target_", default=""))
     if not front_end or not source:
@@ -62,11 +67,7 @@ def _check_front_end_reads_data(cfg: DictConfig) -> None:
             f"front_end=precomputed reads precomputed context from the batch, which data.source._target_={source!r} "
             "does not write: pair it with data=features (python -m dynfly.export_features writes them)"
         )
-    if (
-        source == FEATURES_SOURCE
-        and front_end != PRECOMPUTED_FRONT_END
-        and origin_of(front_end) == "built-in"
-    ):
+    if source == FEATURES_SOURCE and front_end != PRECOMPUTED_FRONT_END and _built_in(front_end):
         raise ConfigError(
             f"data=features holds precomputed context, not the observations front_end._target_={front_end!r} "
             "encodes: pair it with front_end=precomputed"
