@@ -30,8 +30,18 @@ def module_and_batch(tmp_path):
 def test_nan_in_a_batch_names_the_field_episode_and_frame(module_and_batch) -> None:
     module, batch = module_and_batch
     batch[schema.DEPTH][3, 0, 0, 0] = float("nan")
-    with pytest.raises(NonFiniteError, match=r"'depth'.*sample 3.*episode \d+, frame \d+"):
+    with pytest.raises(
+        NonFiniteError, match=r"^step 0: batch field 'depth'.*sample 3.*episode \d+, frame \d+"
+    ):
         module.training_step(batch, 0)
+
+
+def test_nan_in_a_validation_batch_is_named_too(module_and_batch) -> None:
+    """Unchecked, it made every val/* NaN and the best-checkpoint choice arbitrary in a run reported as fine."""
+    module, batch = module_and_batch
+    batch[schema.WAYPOINTS][5, -1, 2] = float("inf")
+    with pytest.raises(NonFiniteError, match=r"^validation batch 7: batch field 'waypoints'.*sample 5"):
+        module.validation_step(batch, 7)
 
 
 def test_nan_loss_term_names_the_term(module_and_batch, monkeypatch) -> None:

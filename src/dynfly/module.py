@@ -62,7 +62,10 @@ class MotionModule(pl.LightningModule):
         return self.head.generate(intent, steps=steps or self.eval_steps, noise=noise)
 
     # ------------------------------------------------------------------------------------------------ training
-    def _check_batch(self, batch: dict[str, Tensor]) -> None:
+    def _check_batch(self, batch: dict[str, Tensor], during: str | None = None) -> None:
+        """A :class:`NonFiniteError` naming the field, sample, episode and frame of the first NaN / Inf in a float
+        field of ``batch``; ``during`` says where in the run (default: the training step)."""
+        during = during or f"step {self.global_step}"
         for key, value in batch.items():
             if torch.is_tensor(value) and value.is_floating_point() and not torch.isfinite(value).all():
                 flags = torch.atleast_1d(~torch.isfinite(value))
@@ -72,7 +75,7 @@ class MotionModule(pl.LightningModule):
                 if schema.EPISODE in batch and schema.FRAME in batch:
                     where = f" (episode {int(batch[schema.EPISODE][i])}, frame {int(batch[schema.FRAME][i])})"
                 raise NonFiniteError(
-                    f"step {self.global_step}: batch field {key!r} has NaN/Inf in sample {i} of the batch{where}"
+                    f"{during}: batch field {key!r} has NaN/Inf in sample {i} of the batch{where}"
                 )
 
     def _losses(self, batch: dict[str, Tensor], intent: Intent | None = None) -> dict[str, Tensor]:
@@ -117,6 +120,8 @@ class MotionModule(pl.LightningModule):
         return bool(getattr(connector, "should_update_logs", True))
 
     def validation_step(self, batch: dict[str, Tensor], batch_idx: int) -> None:
+        # a NaN here would make val/* NaN and the checkpoint choice arbitrary, with the run reported as fine
+        self._check_batch(batch, during=f"validation batch {batch_idx}")
         size = batch[schema.TARGET].shape[0]
         intent = self.front_end(batch)
         if self.head.trainable:
