@@ -12,17 +12,18 @@ import numpy as np
 VIEWS = ("front", "rear", "left", "right", "down")
 
 
-def write_png(path: Path, gray: np.ndarray) -> None:
-    """A minimal 8-bit greyscale PNG (filter 0 on every row)."""
+def write_png(path: Path, gray: np.ndarray, bits: int = 8) -> None:
+    """A minimal greyscale PNG of 8 or 16 bits (filter 0 on every row)."""
     h, w = gray.shape
-    raw = b"".join(b"\x00" + gray[r].astype(np.uint8).tobytes() for r in range(h))
+    dtype = np.uint8 if bits == 8 else np.dtype(">u2")
+    raw = b"".join(b"\x00" + gray[r].astype(dtype).tobytes() for r in range(h))
 
     def chunk(tag: bytes, data: bytes) -> bytes:
         return (
             struct.pack(">I", len(data)) + tag + data + struct.pack(">I", zlib.crc32(tag + data) & 0xFFFFFFFF)
         )
 
-    ihdr = struct.pack(">IIBBBBB", w, h, 8, 0, 0, 0, 0)
+    ihdr = struct.pack(">IIBBBBB", w, h, bits, 0, 0, 0, 0)
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_bytes(
         b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", ihdr) + chunk(b"IDAT", zlib.compress(raw)) + chunk(b"IEND", b"")

@@ -8,7 +8,7 @@ import math
 
 import numpy as np
 import pytest
-from openuav_tree import straight, write_episode
+from openuav_tree import straight, write_episode, write_png
 
 from dynfly.data import schema
 from dynfly.data.datamodule import DynflyDataModule
@@ -238,3 +238,36 @@ def test_validation_is_held_out_of_the_training_episodes(tmp_path):
     ]
     with pytest.raises(ValueError, match=r"val_holdout must be in \[0, 1\), got 1.0"):
         OpenUAVSource(tmp_path, val_holdout=1.0)
+
+
+def _renumber_images(folder, index: list[int], value_of_frame) -> None:
+    """Rename each view's images by image-frame number (000000, 000001, ...), frame f holding value_of_frame(f)."""
+    for view_folder in folder.glob("*camera_depth"):
+        for png in view_folder.glob("*.png"):
+            png.unlink()
+        for f in range(len(index)):
+            write_png(view_folder / f"{f:06d}.png", np.full((32, 32), value_of_frame(f), np.uint8))
+
+
+def test_images_named_by_frame_number_are_read_as_their_own_frames(tree):
+    """Index [0, 5, ..., 30] with images 000000..000006: frame 1 must read 000001.png, though a 000005.png (frame
+    5's) exists too; a per-file fallback read frame 5's image for it."""
+    index = json.loads((tree / "NewYorkCity/a/merged_data.json").read_text())["index"]
+    assert index == [0, 5, 10, 15, 20, 25, 30]
+    _renumber_images(tree / "NewYorkCity/a", index, lambda f: 10 * (f + 1))
+    data = OpenUAVSource(tree, strict=True).dataset("train", 7, 4)
+    for f in range(6):
+        np.testing.assert_allclose(data[f][schema.DEPTH], 10 * (f + 1) / 2.55, rtol=1e-6)
+
+
+def test_a_16_bit_depth_png_is_named_not_rescaled(tree):
+    png = tree / "NewYorkCity/a/frontcamera_depth/000005.png"
+    write_png(png, np.full((32, 32), 5100, np.uint16), bits=16)
+    with pytest.raises(
+        OpenUAVFormatError,
+        match=r"000005\.png: field 'front image of frame 1': unreadable png \(a 16-bit png",
+    ):
+        OpenUAVSource(tree, strict=True).dataset("train", 7, 4)
+    source = OpenUAVSource(tree)  # not strict: the episode is skipped, and said to be
+    assert len(source.dataset("train", 7, 4)) == 0
+    assert "16-bit" in source.skipped[0].reason

@@ -76,14 +76,40 @@ class SkippedRecord:
     reason: str
 
 
+PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+
+
 def read_png(path: Path) -> np.ndarray:
-    """An 8-bit PNG as ``uint8`` ``[H, W]`` (grey) or ``[H, W, C]``."""
+    """An 8-bit PNG as ``uint8`` ``[H, W]`` (grey) or ``[H, W, C]``; another bit depth is a ``ValueError`` (a
+    16-bit depth image read as 8-bit would be silently divided by 257)."""
     from matplotlib import image
 
+    with open(path, "rb") as fh:
+        head = fh.read(25)
+    if len(head) == 25 and head[:8] == PNG_SIGNATURE and head[12:16] == b"IHDR" and head[24] != 8:
+        raise ValueError(f"a {head[24]}-bit png; the benchmark's images are 8-bit")
     arr = image.imread(path, format="png")
     if arr.dtype != np.uint8:  # matplotlib returns 8-bit PNGs as float in [0, 1]
         arr = np.round(np.asarray(arr, dtype=np.float64) * 255.0).astype(np.uint8)
     return arr
+
+
+def view_files(folder: Path, image_index: np.ndarray, view: str) -> list[Path]:
+    """The PNG of each image frame in ``view``'s ``folder``, named either by log index (``000005.png`` for the
+    frame at log index 5) or by image-frame number (``000001.png``), one scheme for the whole folder: the log
+    index where every such file is there, else the frame number where every such file is; a per-file choice would
+    give a frame another frame's image (frame 1 at log 5 reading frame 5's ``000005.png``)."""
+    for names in ([int(i) for i in image_index], range(len(image_index))):
+        paths = [folder / f"{n:06d}.png" for n in names]
+        if all(p.is_file() for p in paths):
+            return paths
+    by_log = [folder / f"{int(i):06d}.png" for i in image_index]
+    f = next(f for f, p in enumerate(by_log) if not p.is_file())
+    raise OpenUAVFormatError(
+        by_log[f],
+        f"{view} image of frame {f}",
+        "file not found (nor are the folder's images named by frame number)",
+    )
 
 
 def resize_area(views: np.ndarray, size: tuple[int, int]) -> np.ndarray:
@@ -332,18 +358,15 @@ class OpenUAVSource:
 
     def _read_views(self, folder: Path, image_index: np.ndarray, suffix: str, gray: bool) -> np.ndarray:
         """``uint8 [F, V, h, w]`` (gray) or ``[F, V, h, w, 3]`` of every image frame and view."""
+        files = {
+            view: view_files(folder / f"{VIEW_FOLDERS[view]}{suffix}", image_index, view)
+            for view in schema.VIEWS
+        }
         frames = []
-        for f, log_i in enumerate(image_index.tolist()):
+        for f in range(len(image_index)):
             views = []
             for view in schema.VIEWS:
-                sub = folder / f"{VIEW_FOLDERS[view]}{suffix}"
-                path = sub / f"{log_i:06d}.png"
-                if not path.is_file():
-                    path = sub / f"{f:06d}.png"
-                if not path.is_file():
-                    raise OpenUAVFormatError(
-                        sub / f"{log_i:06d}.png", f"{view} image of frame {f}", "file not found"
-                    )
+                path = files[view][f]
                 try:
                     img = read_png(path)
                 except Exception as exc:  # any decoder failure names the file
