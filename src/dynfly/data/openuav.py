@@ -32,6 +32,7 @@ from __future__ import annotations
 import json
 import logging
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -125,16 +126,24 @@ def resize_area(views: np.ndarray, size: tuple[int, int]) -> np.ndarray:
 
 
 def _vector(value: Any, n: int, file: Path, field: str) -> np.ndarray:
+    """``value`` as ``float64 [n]``: a list of ``n`` finite JSON numbers (not strings, booleans or lists)."""
     if not isinstance(value, list | tuple) or len(value) != n:
         got = f"length {len(value)}" if isinstance(value, list | tuple) else type(value).__name__
         raise OpenUAVFormatError(file, field, f"expected a list of {n} numbers, got {got}: {str(value)[:60]}")
-    try:
-        out = np.asarray(value, dtype=np.float64)
-    except (TypeError, ValueError) as exc:
-        raise OpenUAVFormatError(file, field, f"not numbers: {str(value)[:60]}") from exc
+    if not all(isinstance(v, int | float) and not isinstance(v, bool) for v in value):
+        raise OpenUAVFormatError(file, field, f"not numbers: {str(value)[:60]}")
+    out = np.asarray(value, dtype=np.float64)
     if not np.isfinite(out).all():
         raise OpenUAVFormatError(file, field, f"not finite: {value}")
     return out
+
+
+def _view_size(view_size: Any) -> tuple[int, int]:
+    """``data.source.view_size`` (an int, or ``[h, w]``) as ``(h, w)``, each an integer >= 1."""
+    size = (view_size, view_size) if not isinstance(view_size, list | tuple) else tuple(view_size)
+    if len(size) != 2 or not all(isinstance(s, int) and not isinstance(s, bool) and s >= 1 for s in size):
+        raise ConfigError(f"data.source.view_size={view_size!r}: expected an integer >= 1 or [h, w] of them")
+    return size  # type: ignore[return-value]
 
 
 def _read_json(path: Path, what: str) -> Any:
@@ -179,6 +188,11 @@ class OpenUAVSource:
         if not self.root.is_dir():
             raise MissingFileError(f"data.source.root={str(root)!r}: no such directory")
         files = dict(DEFAULT_SPLIT_FILES)
+        if split_files is not None and not isinstance(split_files, Mapping):
+            raise ConfigError(
+                f"data.source.split_files={split_files!r}: expected a mapping of split to file, e.g. "
+                "{train: trainset.json}"
+            )
         for key, value in dict(split_files or {}).items():
             if key not in DEFAULT_SPLIT_FILES:
                 raise ConfigError(
@@ -186,16 +200,19 @@ class OpenUAVSource:
                 )
             files[key] = value
         self.split_files = files
+        if isinstance(val_holdout, bool) or not isinstance(val_holdout, int | float):
+            raise ConfigError(f"data.source.val_holdout={val_holdout!r}: expected a number in [0, 1)")
         held_out([], val_holdout)  # validates it early
         self.val_holdout = float(val_holdout)
         self.strict = flag("data.source.strict", strict)
         self.load_depth = flag("data.source.load_depth", load_depth)
         self.load_rgb = flag("data.source.load_rgb", load_rgb)
+        if isinstance(unseen_maps, str) or not all(isinstance(m, str) for m in unseen_maps):
+            raise ConfigError(
+                f"data.source.unseen_maps={unseen_maps!r}: expected a list of map names, e.g. [Carla_Town03]"
+            )
         self.unseen_maps = tuple(unseen_maps)
-        size = (view_size, view_size) if isinstance(view_size, int) else tuple(int(s) for s in view_size)
-        if len(size) != 2 or min(size) < 1:
-            raise ConfigError(f"data.source.view_size must be an int or [h, w] >= 1, got {view_size!r}")
-        self.view_size: tuple[int, int] = size  # type: ignore[assignment]
+        self.view_size = _view_size(view_size)
         self.skipped: list[SkippedRecord] = []
         self._entries: dict[str, list[tuple[str, int]]] = {}
         self._episodes: dict[str, Episode | None] = {}
@@ -327,6 +344,8 @@ class OpenUAVSource:
             _field(_field(mark, "target", mark_path), "position", mark_path), 3, mark_path, "target.position"
         )
         object_name = mark.get("object_name", "")
+        if not isinstance(object_name, str):
+            raise OpenUAVFormatError(mark_path, "object_name", f"expected a string, got {object_name!r}")
         descriptions: list[str] = []
         desc_path = folder / "object_description.json"
         if desc_path.exists():
