@@ -13,6 +13,7 @@ from openuav_tree import straight, write_episode, write_png
 from dynfly.data import schema
 from dynfly.data.datamodule import DynflyDataModule
 from dynfly.data.openuav import OpenUAVFormatError, OpenUAVSource
+from dynfly.errors import ConfigError
 
 YAW90 = [0.0, 0.0, math.sin(math.pi / 4), math.cos(math.pi / 4)]  # heading east
 LEVEL = [0.0, 0.0, 0.0, 1.0]
@@ -209,6 +210,48 @@ def test_bad_settings(tree):
         OpenUAVSource(tree, split_files={"tests": "x.json"})
     with pytest.raises(OpenUAVFormatError, match=r"split_files\.val.*file not found"):
         OpenUAVSource(tree, split_files={"val": "nothing.json"}).dataset("val", 7, 4)
+    for settings, message in (
+        ({"unseen_maps": "Carla_Town03"}, r"unseen_maps='Carla_Town03': expected a list of map names"),
+        ({"view_size": "abc"}, r"view_size='abc': expected an integer >= 1 or \[h, w\]"),
+        ({"view_size": 16.5}, r"view_size=16\.5: expected"),
+        ({"view_size": [16]}, r"view_size=\[16\]: expected"),
+        ({"split_files": "trainset.json"}, r"split_files='trainset\.json': expected a mapping"),
+        ({"val_holdout": "abc"}, r"val_holdout='abc': expected a number in \[0, 1\)"),
+        ({"strict": "yes"}, r"data\.source\.strict='yes': expected true or false"),
+    ):
+        with pytest.raises(ConfigError, match=message):
+            OpenUAVSource(tree, **settings)
+
+
+@pytest.mark.parametrize(
+    ("rel", "mutate", "field", "reason"),
+    [
+        (
+            "mark.json",
+            lambda d: d.__setitem__("object_name", None),
+            "object_name",
+            "expected a string, got None",
+        ),
+        (
+            "merged_data.json",
+            lambda d: d["trajectory_raw_detailed"][2].__setitem__("position", [[0.0], [10.0], [-10.0]]),
+            r"trajectory_raw_detailed\[2\]\.position",
+            "not numbers",
+        ),
+        (
+            "merged_data.json",
+            lambda d: d["trajectory_raw_detailed"][2].__setitem__("position", ["0", "10", "-10"]),
+            r"trajectory_raw_detailed\[2\]\.position",
+            "not numbers",
+        ),
+    ],
+)
+def test_a_record_of_the_wrong_type_is_named_not_a_traceback(tree, rel, mutate, field, reason):
+    """Each was an AttributeError or a matmul error from deep inside (in the non-strict mode too, killing the run)."""
+    _break(tree, f"NewYorkCity/a/{rel}", mutate)
+    with pytest.raises(OpenUAVFormatError, match=rf"NewYorkCity/a/{rel}: field '{field}': {reason}"):
+        OpenUAVSource(tree, strict=True).dataset("train", 7, 4)
+    assert len(OpenUAVSource(tree).dataset("train", 7, 4)) == 0  # not strict: skipped
 
 
 def test_validation_is_held_out_of_the_training_episodes(tmp_path):
