@@ -10,6 +10,7 @@ import torch
 from dynfly.data import schema
 from dynfly.data.datamodule import DynflyDataModule
 from dynfly.data.features import FeaturesSource, FeaturesWriter
+from dynfly.errors import DataError
 
 
 def _batch(n: int, episode: list[int], d=(4, 8)) -> dict[str, torch.Tensor]:
@@ -121,3 +122,54 @@ def test_a_malformed_manifest_names_the_file_and_field(features, field, value, m
     (path / "manifest.json").write_text(json.dumps(manifest))
     with pytest.raises(ValueError, match=r"manifest\.json: " + message):
         FeaturesSource(path)
+
+
+def test_a_manifest_that_is_not_an_object_is_named(features):
+    path = features[0]
+    (path / "manifest.json").write_text("[1, 2]")
+    with pytest.raises(DataError, match=r"manifest\.json: expected a JSON object, got a list"):
+        FeaturesSource(path)
+
+
+def _rewrite_shard(path, tensors=None, metadata=None):
+    """Rewrite the first train shard with some tensors or its metadata replaced."""
+    from safetensors.torch import load_file, save_file
+
+    shard = path / "train-00000.safetensors"
+    data = load_file(str(shard))
+    data.update(tensors or {})
+    save_file(data, str(shard), metadata=metadata or {"episode_ids": json.dumps(["ep/a", "ep/b"])})
+    return shard
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        ({"bytes": b"not a shard"}, r"train-00000\.safetensors: not a readable safetensors shard"),
+        (
+            {"metadata": {"episode_ids": "[unclosed"}},
+            r"train-00000\.safetensors: metadata 'episode_ids' is not JSON",
+        ),
+        (
+            {"metadata": {"episode_ids": '{"a": 1}'}},
+            r"metadata 'episode_ids' must be a list of episode names",
+        ),
+        (
+            {"tensors": {schema.EPISODE: torch.tensor([0.0, 0.0, 1.0])}},
+            r"tensor 'episode' is torch\.float32, expected an integer dtype",
+        ),
+        (
+            {"tensors": {schema.WAYPOINTS: torch.full((3, 7, 3), float("nan"))}},
+            r"tensor 'waypoints' has NaN/Inf in row 0 \(episode index 0, frame 0\)",
+        ),
+    ],
+)
+def test_a_bad_shard_is_named_when_the_split_is_read(features, change, message):
+    """Each was a safetensors / JSON / IndexError traceback, or (NaN) a run that trained on it."""
+    path = features[0]
+    if "bytes" in change:
+        (path / "train-00000.safetensors").write_bytes(change["bytes"])
+    else:
+        _rewrite_shard(path, change.get("tensors"), change.get("metadata"))
+    with pytest.raises(DataError, match=message):
+        FeaturesSource(path).dataset("train", 7, 4)

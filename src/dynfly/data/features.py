@@ -139,6 +139,32 @@ class FeaturesWriter:
         return self.path
 
 
+def _read_shard(file: Path) -> tuple[dict[str, Tensor], list[str]]:
+    """The :data:`FIELDS` tensors of one safetensors shard and its ``episode_ids`` metadata (a JSON list of
+    names); a file that is not such a shard is a :class:`DataError` naming it."""
+    try:
+        with safe_open(str(file), framework="pt") as f:
+            keys = set(f.keys())
+            missing = [k for k in FIELDS if k not in keys]
+            if missing:
+                raise DataError(f"{file}: tensors {missing} missing (has {sorted(keys)})")
+            shard = {k: f.get_tensor(k) for k in FIELDS}
+            metadata = (f.metadata() or {}).get("episode_ids", "[]")
+    except DataError:
+        raise
+    except Exception as exc:  # safetensors' own error types differ by version; any failure names the file
+        raise DataError(f"{file}: not a readable safetensors shard ({type(exc).__name__}: {exc})") from exc
+    try:
+        ids = json.loads(metadata)
+    except json.JSONDecodeError as exc:
+        raise DataError(f"{file}: metadata 'episode_ids' is not JSON ({exc})") from exc
+    if not (isinstance(ids, list) and all(isinstance(i, str) for i in ids)):
+        raise DataError(
+            f"{file}: metadata 'episode_ids' must be a list of episode names, got {str(ids)[:60]}"
+        )
+    return shard, ids
+
+
 class FeaturesSource:
     """A :class:`~dynfly.data.source.DataSource` over a features folder (no episodes, no world)."""
 
@@ -155,6 +181,8 @@ class FeaturesSource:
             manifest = json.loads(manifest_path.read_text())
         except json.JSONDecodeError as exc:
             raise DataError(f"{manifest_path}: bad json ({exc})") from exc
+        if not isinstance(manifest, dict):
+            raise DataError(f"{manifest_path}: expected a JSON object, got a {type(manifest).__name__}")
         if manifest.get("format") != FORMAT or manifest.get("version") != VERSION:
             raise DataError(
                 f"{manifest_path}: format {manifest.get('format')!r} version {manifest.get('version')!r}; "
@@ -191,13 +219,7 @@ class FeaturesSource:
                 raise MissingFileError(
                     f"{self.path / MANIFEST}: shard {name!r} of split {split!r} is missing"
                 )
-            with safe_open(str(file), framework="pt") as f:
-                keys = set(f.keys())
-                missing = [k for k in FIELDS if k not in keys]
-                if missing:
-                    raise DataError(f"{file}: tensors {missing} missing (has {sorted(keys)})")
-                shard = {k: f.get_tensor(k) for k in FIELDS}
-                shard_ids = json.loads((f.metadata() or {}).get("episode_ids", "[]"))
+            shard, shard_ids = _read_shard(file)
             self._check_shard(file, shard, len(shard_ids))
             for name in shard_ids:
                 if name not in lookup:
@@ -225,6 +247,15 @@ class FeaturesSource:
         for k, shape in expected.items():
             if tuple(shard[k].shape) != shape:
                 raise DataError(f"{file}: tensor {k!r} has shape {tuple(shard[k].shape)}, expected {shape}")
+            if k in (schema.EPISODE, schema.FRAME):
+                if shard[k].is_floating_point() or shard[k].dtype == torch.bool:
+                    raise DataError(f"{file}: tensor {k!r} is {shard[k].dtype}, expected an integer dtype")
+            elif shard[k].is_floating_point() and not bool(torch.isfinite(shard[k]).all()):
+                row = int((~torch.isfinite(shard[k])).reshape(n, -1).any(1).nonzero()[0])
+                raise DataError(
+                    f"{file}: tensor {k!r} has NaN/Inf in row {row} (episode index "
+                    f"{int(shard[schema.EPISODE][row])}, frame {int(shard[schema.FRAME][row])})"
+                )
         if n and (int(shard[schema.EPISODE].min()) < 0 or int(shard[schema.EPISODE].max()) >= n_ids):
             raise DataError(f"{file}: 'episode' indexes outside its {n_ids} episode_ids")
 
