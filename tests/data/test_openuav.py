@@ -178,6 +178,24 @@ def test_wrong_vector_length_and_bad_entries(tree):
         "frame 40 out of range: the episode has 7 image frames"
         in fields["frame of Carla_Town03/b/merged_data.json"]
     )
+    # the malformed entry [3] names no map: it counts in both unseen splits, the out-of-range frame in its own
+    assert src.summary()["unseen_map"]["skipped_entries"] == 2
+    assert len(src.dataset("unseen_object", 7, 4)) == 1
+    assert src.summary()["unseen_object"]["skipped_entries"] == 1
+
+
+def test_a_split_left_empty_by_skipped_records_says_so(tree):
+    """The bare "has no samples" said nothing of the 6 malformed entries behind it."""
+    (tree / "trainset.json").write_text(
+        json.dumps([{"json": "NewYorkCity/a/merged_data.json", "frame": "0"}] * 6)
+    )
+    data = DynflyDataModule(OpenUAVSource(tree), horizon=7, history=4, batch_size=2)
+    with pytest.raises(
+        ConfigError,
+        match=r"split 'train' of source 'openuav' has no samples \(0 episodes and 6 entries were skipped as "
+        r"unreadable: see the warnings above\)",
+    ):
+        data.setup("fit")
 
 
 def test_strict_mode_raises_with_file_and_field(tree):

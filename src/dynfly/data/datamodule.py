@@ -64,9 +64,22 @@ class DynflyDataModule(pl.LightningDataModule):
                 step = len(ds) / limit
                 ds = Subset(ds, [int(i * step) for i in range(limit)])
             if len(ds) == 0:
-                raise ConfigError(f"data: split {split!r} of source {self.source.name!r} has no samples")
+                raise ConfigError(
+                    f"data: split {split!r} of source {self.source.name!r} has no samples{self._skipped(split)}"
+                )
             self._datasets[split] = ds
         return self._datasets[split]
+
+    def _skipped(self, split: str) -> str:
+        """``" (N episodes and M entries were skipped as unreadable: see the warnings above)"``, where the source
+        keeps such counts (``summary()``, as the OpenUAV loader does) and skipped any."""
+        counts = getattr(self.source, "summary", dict)().get(split, {})
+        episodes, entries = counts.get("skipped_episodes", 0), counts.get("skipped_entries", 0)
+        if not (episodes or entries):
+            return ""
+        return (
+            f" ({episodes} episodes and {entries} entries were skipped as unreadable: see the warnings above)"
+        )
 
     def setup(self, stage: str | None = None) -> None:
         if stage in (None, "fit"):

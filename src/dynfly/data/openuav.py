@@ -218,6 +218,9 @@ class OpenUAVSource:
         self._episodes: dict[str, Episode | None] = {}
         self._splits: dict[str, tuple[list[Episode], list[tuple[int, int]]]] = {}
         self._counts: dict[str, dict[str, int]] = {}
+        self._malformed: dict[
+            str, int
+        ] = {}  # per split key: entries of its split file that could not be read
 
     # ------------------------------------------------------------------------------------------ reporting
     def _skip(self, exc: OpenUAVFormatError) -> None:
@@ -228,7 +231,8 @@ class OpenUAVSource:
 
     def summary(self) -> dict[str, dict[str, int]]:
         """Per split read so far: ``episodes`` and ``samples`` read, ``skipped_entries`` (split-file entries left
-        out, including those of skipped episodes) and ``skipped_episodes``."""
+        out: malformed ones, those of skipped episodes and out-of-range frames; a malformed entry of the unseen file,
+        which names no map, counts in both unseen splits) and ``skipped_episodes``."""
         return {k: dict(v) for k, v in self._counts.items()}
 
     # ------------------------------------------------------------------------------------------ split files
@@ -272,6 +276,7 @@ class OpenUAVSource:
                     if exc.field in ("json", "frame"):
                         exc = OpenUAVFormatError(path, f"[{i}].{exc.field}", exc.reason)
                     self._skip(exc)
+                    self._malformed[key] = self._malformed.get(key, 0) + 1
         self._entries[key] = entries
         return entries
 
@@ -414,8 +419,8 @@ class OpenUAVSource:
         episodes: list[Episode] = []
         position: dict[str, int] = {}
         frames: list[tuple[int, int]] = []
-        skipped_entries = 0
         entries = self._split_entries(key)
+        skipped_entries = self._malformed.get(key, 0)
         if key == "val" and self._holding_out() and not entries:
             n = len({rel for rel, _ in self._file_entries("train")})
             raise ConfigError(
