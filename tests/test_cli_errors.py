@@ -35,17 +35,25 @@ def test_train_bad_setting_is_one_line_exit_1_and_in_train_log(tmp_path: Path) -
 
 
 @pytest.mark.parametrize(
-    ("setting", "expected"),
+    ("settings", "expected"),
     [
-        ("eval.splits=[test_unseen]", "eval.splits: unknown split(s) ['test_unseen']; known: "),
-        ("ckpt_path=/nonexistent/last.ckpt", "ckpt_path='/nonexistent/last.ckpt': no such checkpoint file"),
+        (("eval.splits=[test_unseen]",), "eval.splits: unknown split(s) ['test_unseen']; known: "),
+        (
+            ("ckpt_path=/nonexistent/last.ckpt",),
+            "ckpt_path='/nonexistent/last.ckpt': no such checkpoint file",
+        ),
+        (
+            ("policy=expert", "ckpt_path=/nonexistent/last.ckpt"),
+            "ckpt_path='/nonexistent/last.ckpt' resumes training, but this run trains nothing (policy=expert)",
+        ),
     ],
 )
 def test_train_names_a_bad_eval_or_resume_setting_before_it_fits(
-    tmp_path: Path, setting: str, expected: str
+    tmp_path: Path, settings: tuple[str, ...], expected: str
 ) -> None:
-    """Found only after the fit (a bad eval setting) or inside Lightning's traceback (a resume path), before."""
-    done = run_module("dynfly.train", "debug=fast", setting, f"hydra.run.dir={tmp_path}")
+    """Found only after the fit (a bad eval setting), inside Lightning's traceback (a resume path), or never (a
+    resume path of a run that trains nothing): now before."""
+    done = run_module("dynfly.train", "debug=fast", *settings, f"hydra.run.dir={tmp_path}")
     assert _one_error_line(done, "dynfly.train").startswith(expected)
     assert not (tmp_path / "checkpoints").exists()
 

@@ -14,7 +14,7 @@ from dynfly.build import build_module, build_trainer, check_config
 from dynfly.closed_loop import check_eval_settings
 from dynfly.data.datamodule import DynflyDataModule
 from dynfly.errors import ConfigError, MissingFileError
-from dynfly.train import check_resume_checkpoint
+from dynfly.resume import check_resume_checkpoint
 from helpers import composed
 
 
@@ -165,3 +165,53 @@ def test_a_bad_trainer_setting_is_named(tmp_path: Path) -> None:
         pytest.raises(ConfigError, match=r"^trainer: cannot build 'lightning\.pytorch\.Trainer'.*sideways"),
     ):
         build_trainer(cfg, logger=False)
+
+
+def _resume_checkpoint(tmp_path: Path, module, cfg, epochs: int = 1, steps: int = 6, **optim) -> Path:
+    """A checkpoint as Lightning writes it at the end of epoch ``epochs`` - 1, from a run with ``cfg``'s optim
+    (``optim`` keys replaced)."""
+    from omegaconf import OmegaConf
+
+    config = {
+        "optim": {**OmegaConf.to_container(cfg.optim, resolve=True), **optim},
+        "scheduler": OmegaConf.to_container(cfg.scheduler, resolve=True),
+    }
+    progress = {"current": {"ready": epochs, "completed": epochs - 1, "started": epochs, "processed": epochs}}
+    path = tmp_path / f"resume-{epochs}-{steps}-{len(optim)}.ckpt"
+    torch.save(
+        {
+            "state_dict": module.state_dict(),
+            "dynfly_config": config,
+            "global_step": steps,
+            "loops": {"fit_loop": {"epoch_progress": progress}},
+        },
+        path,
+    )
+    return path
+
+
+def test_a_resume_must_leave_the_optimizer_as_it_was_and_something_to_train(
+    small_module, tmp_path: Path
+) -> None:
+    """Lightning restores the optimizer state: a changed optim.lr trained on at the old rate while the new run's
+    config recorded the new one; a checkpoint already at trainer.max_epochs trained 0 steps (or crashed)."""
+    overrides = ["+experiment=base_dyn", "debug=fast", "trainer.max_epochs=3"]
+    with composed(overrides, output_dir=tmp_path) as cfg:
+        check_resume_checkpoint(str(_resume_checkpoint(tmp_path, small_module, cfg)), small_module, cfg)
+        changed = _resume_checkpoint(tmp_path, small_module, cfg, lr=0.1)
+        with pytest.raises(
+            ConfigError,
+            match=r"a resume restores the checkpoint's optim state, so its settings would not apply: the "
+            r"checkpoint's run had optim\.lr=0\.1 \(now 0\.0005\)",
+        ):
+            check_resume_checkpoint(str(changed), small_module, cfg)
+        done = _resume_checkpoint(tmp_path, small_module, cfg, epochs=3)
+        with pytest.raises(
+            ConfigError, match=r"has trained 3 epoch\(s\) and trainer\.max_epochs=3 leaves nothing to train"
+        ):
+            check_resume_checkpoint(str(done), small_module, cfg)
+    with (
+        composed([*overrides, "trainer.max_epochs=-1", "trainer.max_steps=6"], output_dir=tmp_path) as cfg,
+        pytest.raises(ConfigError, match=r"has trained 6 step\(s\) and trainer\.max_steps=6"),
+    ):
+        check_resume_checkpoint(str(done), small_module, cfg)

@@ -44,6 +44,7 @@ def train(cfg: DictConfig) -> dict[str, Any]:
 
     from dynfly.build import build_datamodule, build_module, build_trainer, check_config
     from dynfly.closed_loop import check_eval_settings, closed_loop_policy, run_closed_loop
+    from dynfly.resume import check_resume_checkpoint
     from dynfly.run_info import git_revision, hydra_choices, write_metrics
 
     if cfg.policy not in ("model", "expert"):
@@ -59,7 +60,17 @@ def train(cfg: DictConfig) -> dict[str, Any]:
     module = build_module(cfg)
     fitted = cfg.policy == "model" and module.head.trainable
     if fitted:
-        check_resume_checkpoint(cfg.get("ckpt_path"), module)
+        check_resume_checkpoint(cfg.get("ckpt_path"), module, cfg)
+    elif cfg.get("ckpt_path"):
+        raise ConfigError(
+            f"ckpt_path={cfg.ckpt_path!r} resumes training, but this run trains nothing ("
+            + (
+                "policy=expert"
+                if cfg.policy == "expert"
+                else f"the {type(module.head).__name__} has nothing to learn"
+            )
+            + f"); to evaluate a checkpoint: python -m dynfly.evaluate ckpt_path={cfg.ckpt_path}"
+        )
     loggers = instantiate_named(cfg.get("logger"))
     callbacks = instantiate_named(cfg.get("callbacks"))
     trainer: pl.Trainer = build_trainer(cfg, logger=loggers or False, callbacks=callbacks)
@@ -109,22 +120,6 @@ def train(cfg: DictConfig) -> dict[str, Any]:
         log.info("metrics written to %s", out / "metrics.json")
     _finish_wandb(loggers)
     return metrics
-
-
-#: ``ckpt_path`` values that Lightning resolves itself (``last``: the newest checkpoint of this run's folder)
-LIGHTNING_CKPT_PATHS = ("last", "hpc")
-
-
-def check_resume_checkpoint(ckpt_path: str | None, module) -> None:
-    """A resume ``ckpt_path`` must be a readable checkpoint whose weights fit ``module``: checked before the fit, so
-    that a wrong path or a checkpoint of other sizes is one line, not a traceback from inside Lightning.
-    Lightning's own values (``last``, ``hpc``, ``registry...``) are left to Lightning."""
-    from dynfly.front_ends.checkpoint import check_weights_fit, read_checkpoint
-
-    if ckpt_path in (None, "") or ckpt_path in LIGHTNING_CKPT_PATHS or str(ckpt_path).startswith("registry"):
-        return
-    checkpoint = read_checkpoint(ckpt_path, setting="ckpt_path")
-    check_weights_fit(module, checkpoint["state_dict"], f"ckpt_path={str(ckpt_path)!r}")
 
 
 def _best_checkpoint(trainer) -> str | None:
