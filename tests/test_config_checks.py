@@ -215,3 +215,57 @@ def test_a_resume_must_leave_the_optimizer_as_it_was_and_something_to_train(
         pytest.raises(ConfigError, match=r"has trained 6 step\(s\) and trainer\.max_steps=6"),
     ):
         check_resume_checkpoint(str(done), small_module, cfg)
+
+
+def test_an_unknown_eval_key_and_an_execute_past_the_horizon_are_named(tmp_path: Path) -> None:
+    """A misspelt +eval.max_step=5 was silently ignored; eval.execute=10 flew 7 waypoints while recording 10."""
+    with (
+        composed(["+eval.max_step=5"], output_dir=tmp_path) as cfg,
+        pytest.raises(
+            ConfigError, match=r"^eval: unknown setting\(s\) \['max_step'\]; known: splits, max_episodes"
+        ),
+    ):
+        check_eval_settings(cfg.eval)
+    with composed(["eval.execute=10"], output_dir=tmp_path) as cfg:
+        check_eval_settings(cfg.eval)  # no horizon given: not checked
+        with pytest.raises(ConfigError, match=r"^eval\.execute=10: at most horizon=7"):
+            check_eval_settings(cfg.eval, horizon=7)
+
+
+@pytest.mark.parametrize(
+    ("overrides", "message"),
+    [
+        (["seed=abc"], r"^seed='abc': expected an integer >= 0$"),
+        (["policy=expret"], r"^policy='expret': unknown; known: model, expert$"),
+        (["trainer.max_epochs=0"], r"^trainer\.max_epochs=0 trains nothing"),
+        (["closed_loop=false", "eval.steps=0"], r"^eval\.steps=0: expected an integer >= 1 \(or null\)$"),
+        (
+            ["data=openuav"],
+            r"^data\.source\.root is required \(it is \?\?\? in the config\): set data\.source\.root=",
+        ),
+    ],
+)
+def test_train_names_these_before_it_fits(overrides: list[str], message: str, tmp_path: Path) -> None:
+    """seed=abc and data=openuav without a root were tracebacks; max_epochs=0 trained nothing and said it trained;
+    eval.steps=0 with closed_loop=false named head.steps at the sanity check."""
+    from dynfly.train import train
+
+    with (
+        composed(["debug=fast", *overrides], output_dir=tmp_path) as cfg,
+        pytest.raises(ConfigError, match=message),
+    ):
+        train(cfg)
+
+
+def test_sampler_steps_for_a_head_without_a_sampler_are_warned_about(tmp_path: Path) -> None:
+    from dynfly.closed_loop import steps_unused
+
+    with composed(["head=mlp", "debug=fast"], output_dir=tmp_path) as cfg:
+        mlp = build_module(cfg)
+    assert (
+        steps_unused(mlp, 4)
+        == "eval.steps=4 has no effect: the MLPHead has no sampler (it plans in one pass)"
+    )
+    assert steps_unused(mlp, None) is None
+    with composed(["head=spline_dit", "debug=fast"], output_dir=tmp_path) as cfg:
+        assert steps_unused(build_module(cfg), 4) is None

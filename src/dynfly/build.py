@@ -11,6 +11,7 @@ from typing import Any
 from hydra.errors import InstantiationException
 from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
+from omegaconf.errors import MissingMandatoryValue
 
 from dynfly.checks import flag
 from dynfly.errors import ConfigError
@@ -25,6 +26,9 @@ def _instantiate(node: DictConfig, what: str, **kwargs: Any) -> Any:
         return instantiate(node, **kwargs)
     except InstantiationException as exc:
         raise ConfigError(f"{what}: cannot build {target!r}: {exc.__cause__ or exc}") from exc
+    except MissingMandatoryValue as exc:
+        key = exc.full_key or what
+        raise ConfigError(f"{key} is required (it is ??? in the config): set {key}=...") from exc
 
 
 PRECOMPUTED_FRONT_END = "dynfly.front_ends.precomputed.PrecomputedFrontEnd"

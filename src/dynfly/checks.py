@@ -40,3 +40,10 @@ def positive(setting: str, value: Any) -> float:
     ):
         raise ConfigError(f"{setting}={value!r}: expected a finite number > 0")
     return float(value)
+
+
+def choice(setting: str, value: Any, known: tuple[str, ...]) -> str:
+    """One of ``known``."""
+    if value not in known:
+        raise ConfigError(f"{setting}={value!r}: unknown; known: {', '.join(known)}")
+    return value

@@ -59,11 +59,19 @@ EVAL_COUNTS: tuple[tuple[str, int, bool], ...] = (
 EVAL_DISTANCES: tuple[str, ...] = ("stop_distance", "success_radius", "ndtw_eta")
 
 
-def check_eval_settings(eval_cfg: DictConfig) -> torch.device:
+#: every ``eval`` setting (conf/rollout/default.yaml); another key is a misspelling that would be ignored
+EVAL_SETTINGS: tuple[str, ...] = ("splits", *(c[0] for c in EVAL_COUNTS), *EVAL_DISTANCES, "device")
+
+
+def check_eval_settings(eval_cfg: DictConfig, horizon: int | None = None) -> torch.device:
     """Check every ``eval`` setting before anything is trained or flown (a :class:`ConfigError` names the first bad
-    one); returns the device of ``eval.device``."""
+    one): no unknown key, known splits, counts, distances, ``execute`` at most the ``horizon`` (it flies that many
+    of the plan's waypoints), the device; returns the device of ``eval.device``."""
     from dynfly.data.source import SPLITS
 
+    unknown_keys = sorted(set(eval_cfg) - set(EVAL_SETTINGS))
+    if unknown_keys:
+        raise ConfigError(f"eval: unknown setting(s) {unknown_keys}; known: {', '.join(EVAL_SETTINGS)}")
     splits = eval_cfg.get("splits")
     if isinstance(splits, str) or not isinstance(splits, Sequence) or not splits:
         raise ConfigError(f"eval.splits={splits!r}: expected a non-empty list of splits, e.g. [test_seen]")
@@ -74,6 +82,11 @@ def check_eval_settings(eval_cfg: DictConfig) -> torch.device:
         count(f"eval.{name}", eval_cfg.get(name), least, optional)
     for name in EVAL_DISTANCES:
         positive(f"eval.{name}", eval_cfg.get(name))
+    if horizon is not None and eval_cfg.execute > horizon:
+        raise ConfigError(
+            f"eval.execute={eval_cfg.execute}: at most horizon={horizon}, the waypoints of one plan (it flies that "
+            "many before planning again)"
+        )
     return closed_loop_device(eval_cfg.get("device"))
 
 
@@ -87,10 +100,21 @@ def cuda_graph_unused(module, device: torch.device) -> str | None:
     )
 
 
+def steps_unused(module, steps: int | None) -> str | None:
+    """The warning for ``eval.steps`` given to a head without a sampler (a regression head plans in one pass)."""
+    head = getattr(module, "head", None)
+    if steps is None or getattr(head, "steps", None) is not None:
+        return None
+    return (
+        f"eval.steps={steps} has no effect: the {type(head).__name__} has no sampler (it plans in one pass)"
+    )
+
+
 def closed_loop_policy(module, eval_cfg: DictConfig, device: torch.device) -> tuple[Policy, list[str]]:
     """:func:`module_policy` on ``device`` with ``eval_cfg.steps``, and the warnings logged on the way (a CUDA-graph
-    request that cannot apply on ``device``)."""
-    warnings = [w for w in [cuda_graph_unused(module, device)] if w]
+    request that cannot apply on ``device``, sampler steps for a head without a sampler)."""
+    found = [cuda_graph_unused(module, device), steps_unused(module, eval_cfg.get("steps"))]
+    warnings = [w for w in found if w]
     for warning in warnings:
         log.warning(warning)
     return module_policy(module, eval_cfg.get("steps"), device), warnings

@@ -2,9 +2,10 @@
 checkpoint.
 
 The front-end, head and data source are rebuilt from the resolved config stored inside the checkpoint
-(``data=...`` on the command line replaces the stored data config; ``inference.dtype`` / ``cuda_graph`` /
-``torch_compile`` set the head's sampler fast paths for this evaluation). Results go to ``metrics.json`` in the run
-dir, with the inference settings applied, the effective ``eval`` settings and the device the closed loop ran on.
+(``+data=NAME`` on the command line, e.g. ``+data=embedded data.source.seed=1`` for another embedded world, replaces
+the stored data config; ``inference.dtype`` / ``cuda_graph`` / ``torch_compile`` set the head's sampler fast paths
+for this evaluation). Results go to ``metrics.json`` in the run dir, with the inference settings applied, the
+effective ``eval`` settings and the device the closed loop ran on.
 
 ``eval.*`` defaults to ``conf/rollout/default.yaml``'s (e.g. ``eval.max_steps=200``), not to the settings the checkpoint's
 training run flew its own closed-loop test with; each setting that differs from that run's is logged, so the two
@@ -58,18 +59,21 @@ def evaluate(cfg: DictConfig) -> dict[str, Any]:
     import lightning.pytorch as pl
 
     from dynfly.build import build_datamodule, build_module
+    from dynfly.checks import choice, count
     from dynfly.closed_loop import check_eval_settings, closed_loop_policy, run_closed_loop
     from dynfly.heads.inference import apply_inference_settings
     from dynfly.run_info import git_revision, write_metrics
-    from dynfly.train import output_dir
+    from dynfly.train import POLICIES, output_dir
 
     if OmegaConf.is_missing(cfg, "ckpt_path") or cfg.get("ckpt_path") in (None, ""):
         raise ConfigError(
             "ckpt_path is required: the checkpoint to evaluate, e.g. "
             "`python -m dynfly.evaluate ckpt_path=logs/<task>/runs/<time>/checkpoints/last.ckpt`"
         )
-    device = check_eval_settings(cfg.eval)
+    choice("policy", cfg.policy, POLICIES)
+    count("seed", cfg.seed, 0)
     run_cfg, checkpoint = load_run_config(cfg.ckpt_path)
+    device = check_eval_settings(cfg.eval, int(run_cfg.horizon))
     if cfg.get("data") is not None:
         run_cfg.data = cfg.data
     module = build_module(run_cfg)

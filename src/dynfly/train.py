@@ -18,6 +18,8 @@ from omegaconf import DictConfig
 from dynfly.errors import ConfigError
 
 log = logging.getLogger(__name__)
+#: what ``policy`` flies: the trained model, or the expert's reference path (the tables' Human row)
+POLICIES = ("model", "expert")
 warnings.filterwarnings("ignore", message=".*LeafSpec.*", category=FutureWarning)
 
 
@@ -43,15 +45,17 @@ def train(cfg: DictConfig) -> dict[str, Any]:
     import lightning.pytorch as pl
 
     from dynfly.build import build_datamodule, build_module, build_trainer, check_config
+    from dynfly.checks import choice, count
     from dynfly.closed_loop import check_eval_settings, closed_loop_policy, run_closed_loop
     from dynfly.resume import check_resume_checkpoint
     from dynfly.run_info import git_revision, hydra_choices, write_metrics
 
-    if cfg.policy not in ("model", "expert"):
-        raise ConfigError(f"policy must be 'model' or 'expert', got {cfg.policy!r}")
+    choice("policy", cfg.policy, POLICIES)
+    count("seed", cfg.seed, 0)
     # checked before any data is built or step trained, so a bad setting cannot cost a whole fit
     check_config(cfg)
-    device = check_eval_settings(cfg.eval) if cfg.closed_loop else None
+    device = check_eval_settings(cfg.eval, int(cfg.horizon)) if cfg.closed_loop else None
+    count("eval.steps", cfg.eval.get("steps"), 1, optional=True)  # validation samples with it too
     out = output_dir(cfg)
     pl.seed_everything(int(cfg.seed), workers=True)
     datamodule = build_datamodule(
@@ -60,6 +64,9 @@ def train(cfg: DictConfig) -> dict[str, Any]:
     module = build_module(cfg)
     fitted = cfg.policy == "model" and module.head.trainable
     if fitted:
+        for key in ("max_epochs", "max_steps"):
+            if cfg.trainer.get(key) == 0:
+                raise ConfigError(f"trainer.{key}=0 trains nothing (-1 or null: no limit)")
         check_resume_checkpoint(cfg.get("ckpt_path"), module, cfg)
     elif cfg.get("ckpt_path"):
         raise ConfigError(
@@ -104,7 +111,7 @@ def train(cfg: DictConfig) -> dict[str, Any]:
         "seed": int(cfg.seed),
         "options": hydra_choices(),
         "policy": cfg.policy,
-        "trained": fitted,
+        "trained": fitted and trainer.global_step > 0,
         "global_step": int(trainer.global_step),
         "checkpoint": checkpoint,
         "git_revision": git_revision(),
