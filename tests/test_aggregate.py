@@ -345,17 +345,24 @@ def test_a_metrics_file_that_is_not_an_object_is_a_failed_job(tmp_path: Path) ->
     assert cell(result, "fake", "Variant A", ("test_unseen", "full", "SR")).n == 1
 
 
-@pytest.mark.parametrize("value", ["n/a", True])
-def test_a_value_that_is_not_a_number_names_the_file_and_field(tmp_path: Path, value) -> None:
+@pytest.mark.parametrize("value", ["n/a", True, "95"])
+def test_a_value_that_is_not_a_number_fails_its_job_and_names_the_file_and_field(
+    tmp_path: Path, value
+) -> None:
+    """One job's bad value must not stop the aggregation of the others: that job is failed, with the reason."""
     sweep = write_sweep(tmp_path)
     path = sweep / "0" / "metrics.json"
     result = json.loads(path.read_text())
     result["closed_loop"]["test_unseen"]["full"]["SR"] = value
     path.write_text(json.dumps(result))
-    with pytest.raises(
-        ValueError, match=rf"0/metrics\.json: closed_loop\.test_unseen\.full\.SR = {value!r} is not"
-    ):
-        aggregate(sweep, figure=False)
+    aggregated = aggregate(sweep, figure=False)
+    failed = {j.overrides: j.status for j in aggregated.status.failed}
+    assert failed[("+experiment=a", "seed=0", "debug=fast")] == (
+        f"{path}: closed_loop.test_unseen.full.SR = {value!r} is not a number"
+    )
+    a = cell(aggregated, "fake", "Variant A", ("test_unseen", "full", "SR"))
+    assert (a.mean, a.n) == (20.0, 1)  # seed 1 alone
+    assert len(aggregated.status.done) == 2
 
 
 def test_the_figure_refuses_two_rows_at_one_x(tmp_path: Path) -> None:

@@ -4,42 +4,101 @@ from __future__ import annotations
 
 import json
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
-from omegaconf import OmegaConf
+import yaml
 
 from dynfly.aggregate.overrides import Overrides, canonical
 
 METRICS_FILE = "metrics.json"
+OVERRIDES_FILE = ".hydra/overrides.yaml"
 #: how Hydra's job log spells an error record (``[time][logger][ERROR] - message``)
 _ERROR_MARK = "][ERROR] - "
 
 
 @dataclass
 class Job:
-    """One job folder: its overrides, its metrics.json (None when absent or unreadable) and a status line."""
+    """One job folder: its overrides, its metrics.json (None when absent or unreadable) and a status line.
+
+    ``overrides_known`` is False when ``.hydra/overrides.yaml`` could not be read: the job is failed, and which
+    of the sweep's jobs it was is unknown (its ``overrides`` are then empty)."""
 
     path: Path
     overrides: Overrides
     result: dict | None
     status: str  # "ok" or the reason it failed
+    overrides_known: bool = True
 
     @property
     def ok(self) -> bool:
         return self.status == "ok"
 
 
+class _BadJobFile(Exception):
+    """A job file that cannot be used; the message names the file, the field and the value."""
+
+
+def yaml_problem(error: yaml.YAMLError) -> str:
+    """A YAML parse error in one line: ``what went wrong at line L, column C`` (1-based)."""
+    mark = getattr(error, "problem_mark", None)
+    problem = getattr(error, "problem", None) or " ".join(str(error).split())
+    return f"{problem} at line {mark.line + 1}, column {mark.column + 1}" if mark else problem
+
+
+def read_overrides(path: Path) -> Overrides:
+    """``path/.hydra/overrides.yaml`` as canonical overrides (an empty file is no overrides); ``_BadJobFile``
+    when it is unreadable, bad YAML, not a list of strings, or holds a string that is not an override."""
+    file = path / OVERRIDES_FILE
+    try:
+        loaded = yaml.safe_load(file.read_text())
+    except (OSError, UnicodeDecodeError) as error:
+        raise _BadJobFile(f"unreadable {file}: {error}") from None
+    except yaml.YAMLError as error:
+        raise _BadJobFile(f"{file}: not valid YAML: {yaml_problem(error)}") from None
+    if loaded is None:
+        return ()
+    if not isinstance(loaded, list) or not all(isinstance(o, str) for o in loaded):
+        raise _BadJobFile(f"{file} holds {loaded!r}, not a list of override strings")
+    try:
+        return canonical(loaded)
+    except Exception as error:  # hydra's OverrideParseException and its kin
+        raise _BadJobFile(f"{file}: not an override list: {' '.join(str(error).split())}") from None
+
+
+def _is_number(value: object) -> bool:
+    return value is None or (isinstance(value, int | float) and not isinstance(value, bool))
+
+
+def bad_metric(closed_loop: dict) -> str | None:
+    """The first ``closed_loop.<split>.<difficulty>.<metric>`` that is not a number (or null / NaN) or not laid
+    out as ``{split: {difficulty: {metric: value}}}``, as ``field = value is not ...``; None when all are."""
+    for split, levels in closed_loop.items():
+        if not isinstance(levels, dict):
+            return f"closed_loop.{split} = {levels!r} is not a mapping of difficulties"
+        for level, metrics in levels.items():
+            if not isinstance(metrics, dict):
+                return f"closed_loop.{split}.{level} = {metrics!r} is not a mapping of metrics"
+            for metric, value in metrics.items():
+                if not _is_number(value):
+                    return f"closed_loop.{split}.{level}.{metric} = {value!r} is not a number"
+    return None
+
+
 def load_job(path: Path) -> Job:
-    """Read ``path/.hydra/overrides.yaml`` and ``path/metrics.json``."""
-    overrides = canonical(OmegaConf.to_container(OmegaConf.load(path / ".hydra" / "overrides.yaml")) or [])
+    """Read ``path/.hydra/overrides.yaml`` and ``path/metrics.json``; a file that cannot be used makes the job
+    failed, with the reason (file, field, value) as its status, rather than stopping the aggregation."""
+    try:
+        overrides = read_overrides(path)
+    except _BadJobFile as error:
+        return Job(path, (), None, str(error), overrides_known=False)
     metrics_path = path / METRICS_FILE
     if not metrics_path.exists():
         error = logged_error(path)
         return Job(path, overrides, None, f"no {METRICS_FILE}" + (f"; {error}" if error else ""))
     try:
         result = json.loads(metrics_path.read_text())
-    except json.JSONDecodeError as error:
+    except (OSError, ValueError) as error:  # ValueError: bad JSON or bad UTF-8
         return Job(path, overrides, None, f"unreadable {METRICS_FILE}: {error}")
     if not isinstance(result, dict):
         return Job(
@@ -50,6 +109,9 @@ def load_job(path: Path) -> Job:
         return Job(path, overrides, result, f"status {status!r}")
     if not isinstance(result.get("closed_loop"), dict):
         return Job(path, overrides, result, f"{METRICS_FILE} has no 'closed_loop' block")
+    problem = bad_metric(result["closed_loop"])
+    if problem:
+        return Job(path, overrides, result, f"{metrics_path}: {problem}")
     return Job(path, overrides, result, "ok")
 
 
@@ -69,29 +131,60 @@ def logged_error(path: Path) -> str | None:
 
 def find_jobs(sweep_dir: Path) -> list[Job]:
     """Every job folder under ``sweep_dir`` (any depth), sorted by path."""
-    folders = sorted({p.parent.parent for p in sweep_dir.rglob(".hydra/overrides.yaml")})
+    folders = sorted({p.parent.parent for p in sweep_dir.rglob(OVERRIDES_FILE)})
     return [load_job(folder) for folder in folders if folder != sweep_dir]
 
 
 @dataclass
 class SweepStatus:
-    """Finished jobs per override tuple, and the expected jobs that are missing or failed."""
+    """Finished jobs per override tuple, the expected jobs that are missing or failed, and the job folders that
+    are none of the expected jobs (``foreign``: left out of the tables and the counts)."""
 
     expected: list[Overrides] | None
     done: dict[Overrides, Job]
     failed: list[Job]
     missing: list[Overrides]
     duplicates: list[Job] = field(default_factory=list)
+    foreign: list[Job] = field(default_factory=list)
 
     @property
     def incomplete(self) -> list[Overrides]:
         """Expected jobs without a finished run (never run, or failed), in sweep order."""
         return self.missing + [
-            j.overrides for j in self.failed if self.expected is None or j.overrides in self.expected
+            j.overrides
+            for j in self.failed
+            if j.overrides_known and (self.expected is None or j.overrides in self.expected)
         ]
+
+    @property
+    def jobs(self) -> list[Job]:
+        """The sweep's own job folders: finished, failed and superseded (not the foreign ones)."""
+        return [*self.done.values(), *self.failed, *self.duplicates]
+
+
+def _as_expected(jobs: Sequence[Job], expected: list[Overrides] | None) -> tuple[list[Job], list[Job]]:
+    """The jobs that are among ``expected`` (re-keyed to the expected spelling when only their order differs, as
+    in a rerun typed by hand) and the foreign ones; every job is the sweep's when ``expected`` is None (a sweeper
+    other than BasicSweeper: its job list is unknown). A job whose overrides are unreadable is kept."""
+    if expected is None:
+        return list(jobs), []
+    by_set = {frozenset(o): o for o in expected}
+    own: list[Job] = []
+    foreign: list[Job] = []
+    for job in jobs:
+        key = by_set.get(frozenset(job.overrides))
+        if not job.overrides_known:
+            own.append(job)
+        elif key is None:
+            foreign.append(job)
+        else:
+            own.append(job if key == job.overrides else replace(job, overrides=key))
+    return own, foreign
 
 
 def sweep_status(jobs: Sequence[Job], expected: list[Overrides] | None) -> SweepStatus:
+    """Sort ``jobs`` into finished (the latest run of each overrides), failed, missing, superseded and foreign."""
+    jobs, foreign = _as_expected(jobs, expected)
     done: dict[Overrides, Job] = {}
     duplicates: list[Job] = []
     for job in sorted((j for j in jobs if j.ok), key=lambda j: (j.path / METRICS_FILE).stat().st_mtime):
@@ -99,8 +192,9 @@ def sweep_status(jobs: Sequence[Job], expected: list[Overrides] | None) -> Sweep
             duplicates.append(done[job.overrides])  # the most recent run of the same overrides wins
         done[job.overrides] = job
     failed_by_key: dict[Overrides, Job] = {}
+    unknown = [j for j in jobs if not j.overrides_known]  # which job each was is unknown: all listed
     for job in jobs:
-        if not job.ok and job.overrides not in done:
+        if not job.ok and job.overrides_known and job.overrides not in done:
             failed_by_key[job.overrides] = job
     seen = set(done) | set(failed_by_key)
     missing = [o for o in (expected or []) if o not in seen]
@@ -109,4 +203,4 @@ def sweep_status(jobs: Sequence[Job], expected: list[Overrides] | None) -> Sweep
         failed = sorted(failed_by_key.values(), key=lambda j: order.get(j.overrides, len(order)))
     else:
         failed = list(failed_by_key.values())
-    return SweepStatus(expected, done, failed, missing, duplicates)
+    return SweepStatus(expected, done, failed + unknown, missing, duplicates, foreign)

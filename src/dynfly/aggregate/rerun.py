@@ -69,7 +69,8 @@ def _join(overrides: list[str]) -> str:
 
 def _primary_config_dir(multirun: DictConfig) -> str | None:
     """The folder the sweep's primary config came from: ``-cd`` when given, else the app's config path."""
-    sources = {str(s.get("provider")): s for s in multirun.hydra.runtime.get("config_sources", [])}
+    listed = OmegaConf.select(multirun, "hydra.runtime.config_sources", default=None) or []
+    sources = {str(s.get("provider")): s for s in listed}
     for provider in ("command-line", "main"):
         source = sources.get(provider)
         if source is not None and str(source.get("schema")) == "file":

@@ -4,19 +4,24 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import shlex
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import yaml
 from omegaconf import DictConfig, OmegaConf
+from omegaconf.errors import OmegaConfBaseException
+from rich.markup import escape
 
-from dynfly.aggregate.jobs import Job, SweepStatus, find_jobs, sweep_status
+from dynfly.aggregate.jobs import Job, SweepStatus, find_jobs, sweep_status, yaml_problem
 from dynfly.aggregate.overrides import expected_jobs
 from dynfly.aggregate.rerun import rerun_commands
 from dynfly.aggregate.tables import build_table, group_jobs, render_figure, table_specs
 from dynfly.console import print_within_width, wide_console
+from dynfly.errors import ConfigError, MissingFileError
 from dynfly.metrics.tables import ResultTable, to_rich, write_table
 
 
@@ -29,11 +34,45 @@ class Aggregate:
     rerun: list[list[str]]
 
 
+#: the keys of multirun.yaml the aggregation reads (Hydra always writes them)
+MULTIRUN_KEYS = ("hydra.overrides.task", "hydra.job.config_name")
+
+
 def load_multirun(sweep_dir: Path) -> DictConfig:
+    """``sweep_dir/multirun.yaml``; a ``ConfigError`` naming the file when it is absent, unreadable, not YAML,
+    or not a mapping with a ``hydra`` mapping in it (what Hydra writes)."""
     path = sweep_dir / "multirun.yaml"
     if not path.exists():
-        raise FileNotFoundError(f"{path} not found: SWEEP_DIR must be the folder of a Hydra multirun")
-    return OmegaConf.load(path)
+        raise MissingFileError(f"{path} not found: SWEEP_DIR must be the folder of a Hydra multirun")
+    try:
+        multirun = OmegaConf.load(path)
+    except (OSError, UnicodeDecodeError) as error:
+        raise ConfigError(f"{path}: unreadable: {error}") from None
+    except yaml.YAMLError as error:
+        raise ConfigError(f"{path}: not valid YAML: {yaml_problem(error)}") from None
+    except OmegaConfBaseException as error:
+        raise ConfigError(f"{path}: not a config: {' '.join(str(error).split())}") from None
+    if not isinstance(multirun, DictConfig):
+        raise ConfigError(f"{path} holds a YAML list, not the mapping Hydra writes")
+    hydra = multirun.get("hydra")
+    if not isinstance(hydra, DictConfig):
+        what = "no 'hydra' key" if hydra is None else f"'hydra' is {hydra!r}, not a mapping"
+        raise ConfigError(f"{path}: {what} (not a multirun.yaml written by Hydra)")
+    for key in MULTIRUN_KEYS:
+        if OmegaConf.select(multirun, key) is None:
+            raise ConfigError(f"{path}: no '{key}' key (not a multirun.yaml written by Hydra)")
+    return multirun
+
+
+def prepare_out(out: Path, name: str = "--out") -> None:
+    """Create the output folder ``out``; a ``ConfigError`` naming it (as ``name``) and the OS reason when that
+    fails or it cannot be written to, before any table is computed."""
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as error:
+        raise ConfigError(f"{name} {out}: cannot create it: {error.strerror or error}") from None
+    if not os.access(out, os.W_OK | os.X_OK):
+        raise ConfigError(f"{name} {out}: cannot write to it: permission denied")
 
 
 def aggregate(
@@ -47,8 +86,9 @@ def aggregate(
     sweep_dir = Path(sweep_dir).resolve()
     multirun = load_multirun(sweep_dir)
     out = Path(out_dir) if out_dir is not None else sweep_dir / "tables"
-    jobs = find_jobs(sweep_dir)
-    status = sweep_status(jobs, expected_jobs(multirun))
+    prepare_out(out, "--out" if out_dir is not None else "output folder")
+    status = sweep_status(find_jobs(sweep_dir), expected_jobs(multirun))
+    jobs = status.jobs  # foreign job folders (copied in from another sweep) are in no table
     config = multirun.get("dynfly_table")
     groups = group_jobs(status, config.get("rows") if config is not None else None)
     dataset = _dataset_name(multirun, config, jobs)
@@ -89,6 +129,7 @@ def _summary(status: SweepStatus, tables: Sequence[ResultTable], rerun: list[lis
         "failed": [
             {"overrides": list(j.overrides), "path": str(j.path), "reason": j.status} for j in status.failed
         ],
+        "not_in_sweep": [{"overrides": list(j.overrides), "path": str(j.path)} for j in status.foreign],
         "rerun": [shlex.join(c) for c in rerun],
         "tables": {
             t.key: [
@@ -129,7 +170,13 @@ def print_aggregate(result: Aggregate, console: Any = None) -> None:
     for overrides in status.missing:
         console.print(f"  [yellow]missing[/yellow] {' '.join(overrides)}")
     for job in status.failed:
-        console.print(f"  [red]failed[/red]  {' '.join(job.overrides)}  ({job.status}; {job.path})")
+        overrides = " ".join(job.overrides) if job.overrides_known else "(overrides unknown)"
+        console.print(f"  [red]failed[/red]  {escape(f'{overrides}  ({job.status}; {job.path})')}")
+    for job in status.foreign:
+        console.print(
+            f"  [yellow]not part of this sweep[/yellow] {escape(' '.join(job.overrides))}  "
+            f"{escape(f'(left out; {job.path})')}"
+        )
     for job in status.duplicates:
         console.print(f"  [dim]superseded by a later run[/dim] {job.path}")
     if result.rerun:
