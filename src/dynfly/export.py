@@ -3,6 +3,11 @@
 ``python -m dynfly.export ckpt_path=run/checkpoints/last.ckpt out=motion.pt2 [format=pt2|torchscript|onnx]``
 ``[steps=10] [tokens=M] [opset=17]``
 
+Every argument is checked before the checkpoint is read: ``steps`` and ``tokens`` integers >= 1, ``opset``
+(onnx only) an integer from 17 to the highest the installed torch's ONNX exporter supports, ``out`` not a folder
+and its folder creatable. ``steps`` is refused for a head without a sampler (one without a ``steps`` attribute:
+the regression and baseline heads ignore it).
+
 Without ``format``, the extension of ``out`` names it (``.pt2``; ``.onnx``; ``.pt`` or ``.ts``: TorchScript; any other:
 pt2); a ``format`` that contradicts a known extension is an error.
 
@@ -26,19 +31,23 @@ import json
 import sys
 import warnings
 from pathlib import Path
+from typing import Any
 
 import torch
 from omegaconf import OmegaConf
 from torch import Tensor, nn
 
-from dynfly.errors import ConfigError
+from dynfly.export_arguments import (
+    MIN_OPSET,
+    check_arguments,
+    check_steps_apply,
+    make_parent,
+    removed_on_error,
+)
 from dynfly.heads.base import TrajectoryHead
 from dynfly.motion_layer import MotionLayer
 from dynfly.types import Intent
 
-FORMATS: tuple[str, ...] = ("pt2", "torchscript", "onnx")
-#: file extension -> the format it names
-EXTENSIONS: dict[str, str] = {".pt2": "pt2", ".onnx": "onnx", ".pt": "torchscript", ".ts": "torchscript"}
 #: head attributes of dynfly's own eager sampler, and the value a portable program needs: a bf16 weight copy, a
 #: ``torch.compile``d loop (which torch.jit.trace / the ONNX exporter cannot trace) or a CUDA graph are not
 #: carried into the file
@@ -57,28 +66,9 @@ Export a dynfly checkpoint's motion layer (its whole sampler) as one self-contai
   out        the file to write (required); its extension names the format when format= is not given:
              .pt2 -> pt2 (torch.export), .onnx -> onnx, .pt / .ts -> torchscript, any other -> pt2
   format     pt2, torchscript or onnx (must agree with a .pt2 / .onnx / .pt / .ts extension)
-  steps      sampler steps baked into the program (default: the head's)
-  tokens     context tokens M for front-ends that emit [B, M, D] (default: the checkpoint's front-end's)
-  opset      ONNX opset, >= 17 (default 17)"""
-
-
-def resolve_format(out: str | Path, format: str | None = None) -> str:
-    """The export format of ``out``: ``format`` when given (checked against a known extension of ``out``), else
-    the one the extension names (pt2 for any other); a :class:`ConfigError` names the contradiction."""
-    suffix = Path(out).suffix.lower()
-    implied = EXTENSIONS.get(suffix)
-    if format is None:
-        return implied or "pt2"
-    format = str(format)
-    if format not in FORMATS:
-        raise ConfigError(f"format={format!r}: unknown; known: {', '.join(FORMATS)}")
-    if implied is not None and implied != format:
-        known = ", ".join(f"{ext} = {fmt}" for ext, fmt in EXTENSIONS.items())
-        raise ConfigError(
-            f"format={format} contradicts out={str(out)!r}, whose extension {suffix} names {implied} ({known}); "
-            f"drop format= or name the file for {format}"
-        )
-    return format
+  steps      sampler steps baked into the program, >= 1 (default: the head's; only heads with a sampler)
+  tokens     context tokens M >= 1 for front-ends that emit [B, M, D] (default: the checkpoint's front-end's)
+  opset      ONNX opset, 17 to the highest the installed torch supports (default 17; onnx only)"""
 
 
 def noise_shape(head: TrajectoryHead) -> tuple[int, ...] | None:
@@ -133,16 +123,16 @@ def export(
     format: str | None = None,
     steps: int | None = None,
     tokens: int | None = None,
-    opset: int = 17,
+    opset: int | None = None,
 ) -> Path:
     """Write ``layer``'s sampler (``steps`` flow steps, None: the head's default) to ``out``; returns the path.
 
-    ``format``: pt2, torchscript or onnx; None: the one ``out``'s extension names (see :func:`resolve_format`)."""
-    format = resolve_format(out, format)
-    if opset < 17:
-        raise ConfigError(f"opset={opset}: the ONNX export needs opset >= 17")
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
+    ``format``: pt2, torchscript or onnx; None: the one ``out``'s extension names (see :func:`resolve_format`).
+    ``opset``: onnx only (default :data:`MIN_OPSET`). Every argument is checked (:func:`check_arguments`,
+    :func:`check_steps_apply`) before anything is traced."""
+    args = check_arguments(out, format, steps, tokens, opset)
+    check_steps_apply(layer.head, args.steps)
+    make_parent(args.out)
     layer = layer.cpu().eval()
     ns = noise_shape(layer.head)
     head = copy.deepcopy(layer.head).requires_grad_(False)  # the file's outputs need no autograd
@@ -150,13 +140,13 @@ def export(
     for attribute, portable in PORTABLE_SAMPLER.items():
         if hasattr(head, attribute):
             setattr(head, attribute, portable)
-    program = SamplerProgram(head, steps, ns is not None).eval()
-    inputs = example_inputs(layer, batch=2, tokens=tokens)
+    program = SamplerProgram(head, args.steps, ns is not None).eval()
+    inputs = example_inputs(layer, batch=2, tokens=args.tokens)
     names = ["context", "target", "noise"][: len(inputs)]
     meta = {
         "inputs": {n: ["B", *list(x.shape[1:])] for n, x in zip(names, inputs)},
         "outputs": {"waypoints": ["B", layer.horizon, 3]},
-        "steps": steps if steps is not None else getattr(layer.head, "steps", None),
+        "steps": args.steps if args.steps is not None else getattr(layer.head, "steps", None),
         "horizon": layer.horizon,
         "frame": "body: x forward, y right, z down, metres",
         "noise": "standard normal" if ns is not None else None,
@@ -167,10 +157,10 @@ def export(
     # no ONNX / portable TorchScript form
     torch.backends.mha.set_fastpath_enabled(False)
     try:
-        _write(program, inputs, names, out, format, opset, meta)
+        _write(program, inputs, names, args.out, args.format, args.opset or MIN_OPSET, meta)
     finally:
         torch.backends.mha.set_fastpath_enabled(fastpath)
-    return out
+    return args.out
 
 
 def _write(
@@ -232,22 +222,28 @@ def main(argv: list[str] | None = None) -> Path:
     from dynfly.cli_errors import plain_errors
 
     with plain_errors("dynfly.export"):
-        format = resolve_format(args.out, args.get("format"))  # before the checkpoint is read
+        path, format = _run(args)
+    print(f"dynfly.export: wrote {path} ({format})")
+    return path
+
+
+def _run(args: Any) -> tuple[Path, str]:
+    """Check every argument, create ``out``'s folder, then read the checkpoint and export (the folders created
+    are removed again when that fails). Returns the file written and its format."""
+    checked = check_arguments(
+        str(args.out), args.get("format"), args.get("steps"), args.get("tokens"), args.get("opset")
+    )
+    with removed_on_error(make_parent(checked.out)):
         layer = MotionLayer.from_checkpoint(args.ckpt_path)
-        tokens = args.get("tokens")
+        check_steps_apply(layer.head, checked.steps)
+        tokens = checked.tokens
         if tokens is None:
             fe = layer.config.get("front_end", {})
             tokens = fe.get("tokens") if fe.get("context_tokens") else None
         path = export(
-            layer,
-            args.out,
-            format=format,
-            steps=args.get("steps"),
-            tokens=tokens,
-            opset=int(args.get("opset", 17)),
+            layer, checked.out, checked.format, steps=checked.steps, tokens=tokens, opset=checked.opset
         )
-    print(f"dynfly.export: wrote {path} ({format})")
-    return path
+    return path, checked.format
 
 
 if __name__ == "__main__":

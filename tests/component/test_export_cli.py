@@ -9,6 +9,7 @@ from ckpt_factory import make_checkpoint
 
 from dynfly import export as export_mod
 from dynfly.errors import ConfigError
+from dynfly.export_arguments import resolve_format
 from dynfly.motion_layer import MotionLayer
 
 DATA = ["data=openuav", "data.source.root=unused"]
@@ -33,22 +34,22 @@ def compiled_ckpt(tmp_path_factory):
     ],
 )
 def test_the_extension_names_the_format(out: str, fmt: str) -> None:
-    assert export_mod.resolve_format(out) == fmt
-    assert export_mod.resolve_format(out, fmt) == fmt
+    assert resolve_format(out) == fmt
+    assert resolve_format(out, fmt) == fmt
 
 
 def test_other_extensions_default_to_pt2_or_take_any_format() -> None:
-    assert export_mod.resolve_format("motion") == "pt2" and export_mod.resolve_format("m.bin") == "pt2"
-    assert export_mod.resolve_format("m.bin", "onnx") == "onnx"
+    assert resolve_format("motion") == "pt2" and resolve_format("m.bin") == "pt2"
+    assert resolve_format("m.bin", "onnx") == "onnx"
 
 
 def test_a_format_the_extension_contradicts_is_an_error() -> None:
     with pytest.raises(
         ConfigError, match=r"format=pt2 contradicts out='m.onnx', whose extension .onnx names onnx"
     ):
-        export_mod.resolve_format("m.onnx", "pt2")
+        resolve_format("m.onnx", "pt2")
     with pytest.raises(ConfigError, match="format='tflite': unknown"):
-        export_mod.resolve_format("m.pt2", "tflite")
+        resolve_format("m.pt2", "tflite")
 
 
 def test_help_prints_the_usage(capsys: pytest.CaptureFixture) -> None:
