@@ -141,7 +141,7 @@ RAISES = GOOD_HEAD.replace("return self._forward(intent)", "raise RuntimeError('
             "ToyHead.loss(intent, expert) must return a dict with the key 'loss' (the optimised sum); got ['pos']",
         ),
         (NO_GRAD, "ToyHead.loss(intent, expert)['loss'] carries no gradient"),
-        (RAISES, "ToyHead.generate(intent) raised RuntimeError: boom (at"),
+        (RAISES, "ToyHead.generate(Intent(context [2, 8], target [2, 3])) raised RuntimeError: boom (at"),
     ],
 )
 def test_contract_breaks_are_named(

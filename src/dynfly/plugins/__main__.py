@@ -2,7 +2,8 @@
 where it comes from, and what collides.
 
 ``--all`` lists every config group; ``--check`` also imports each plugin option's ``_target_`` and reports the
-failures. The exit status is 1 when ``--check`` finds a problem (a skipped plugin, a collision, an import error).
+failures. The exit status is 1 when ``--check`` finds a problem (a skipped plugin, a yaml that does not parse, a
+plugin that provides no option, a collision, an import error).
 """
 
 from __future__ import annotations
@@ -15,7 +16,15 @@ from pathlib import Path
 from rich.table import Table
 
 from dynfly.console import wide_console
-from dynfly.plugins.catalog import MODEL_GROUPS, Row, collision_message, collisions, module_collisions, rows
+from dynfly.plugins.catalog import (
+    MODEL_GROUPS,
+    Row,
+    collision_message,
+    collisions,
+    module_collisions,
+    plugin_problems,
+    rows,
+)
 from dynfly.plugins.discovery import Discovery, discover, plugin_roots
 from dynfly.plugins.errors import PluginError
 from dynfly.plugins.validation import describe_config, resolve_target
@@ -49,9 +58,11 @@ def options_table(listing: list[Row]) -> Table:
 
 
 def problems(discovery: Discovery, listing: list[Row], check: bool) -> list[str]:
-    """Every problem to print below the table: roots, skipped plugins, module clashes and (``check``) imports."""
+    """Every problem to print below the table: roots, skipped plugins, yaml syntax errors, plugins providing no
+    option, module clashes and (``check``) imports."""
     found = list(discovery.problems)
     found += [f"{p.describe()} is skipped: {p.problem}" for p in discovery.plugins if not p.usable]
+    found += plugin_problems(discovery)
     found += module_collisions(discovery)
     clashes = collisions([row.option for row in listing])
     found += [collision_message(group, name, providers) for (group, name), providers in clashes.items()]

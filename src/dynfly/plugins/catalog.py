@@ -92,6 +92,57 @@ def module_collisions(discovery: Discovery) -> list[str]:
     return messages
 
 
+def yaml_problems(plugin: Plugin) -> list[str]:
+    """``FILE:LINE:COLUMN: YAML syntax error ...`` for every yaml under ``plugin``'s ``conf/`` that does not parse
+    (Hydra would fail on it with a long traceback only once the option is selected)."""
+    import yaml
+
+    messages = []
+    for file in sorted(plugin.conf_dir.rglob("*.yaml")) if plugin.conf_dir.is_dir() else []:
+        try:
+            yaml.safe_load(file.read_text(encoding="utf-8"))
+        except OSError as exc:
+            messages.append(f"{plugin.describe()}: cannot read {file}: {exc.strerror or exc}")
+        except yaml.YAMLError as exc:
+            messages.append(f"{plugin.describe()}: {_yaml_error(file, exc)}")
+    return messages
+
+
+def _yaml_error(file: Path, exc: Exception) -> str:
+    """``FILE:LINE:COLUMN: YAML syntax error: PROBLEM (CONTEXT)`` of a PyYAML error (FILE alone when unmarked)."""
+    mark = getattr(exc, "problem_mark", None)
+    where = f"{file}:{mark.line + 1}:{mark.column + 1}" if mark is not None else str(file)
+    problem = getattr(exc, "problem", None) or str(exc)
+    context = getattr(exc, "context", None)
+    return f"{where}: YAML syntax error: {problem}" + (f" ({context})" if context else "")
+
+
+def empty_plugin_problem(plugin: Plugin) -> str | None:
+    """Why a usable ``plugin`` provides nothing selectable (no ``conf/<group>/<option>.yaml``), or ``None``."""
+    if scan_options(plugin.conf_dir, plugin.source, plugin):
+        return None
+    loose = sorted(f.name for f in plugin.conf_dir.glob("*.yaml")) if plugin.conf_dir.is_dir() else []
+    message = (
+        f"{plugin.describe()} provides no config option: no conf/<group>/<option>.yaml in {plugin.conf_dir}"
+    )
+    if loose:
+        message += (
+            f"; {', '.join(loose)} {'is' if len(loose) == 1 else 'are'} directly under conf/, where no group "
+            f"selects it: move each into its group's folder, e.g. conf/head/{loose[0]} for head={Path(loose[0]).stem}"
+        )
+    return message
+
+
+def plugin_problems(discovery: Discovery) -> list[str]:
+    """Problems of the usable plugins' config files: yaml syntax errors and plugins that provide no option."""
+    messages = []
+    for plugin in discovery.usable:
+        empty = empty_plugin_problem(plugin)
+        messages += [empty] if empty else []
+        messages += yaml_problems(plugin)
+    return messages
+
+
 def target_of(file: Path) -> str | None:
     """The top-level ``_target_`` of a yaml file (read as text, no composition), or ``None``."""
     try:

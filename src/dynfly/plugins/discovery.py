@@ -125,6 +125,12 @@ def discover(cwd: Path | None = None, environ: Mapping[str, str] | None = None) 
         if not root.is_dir():
             found.problems.append(f"{source} entry {str(root)!r} is not a folder")
             continue
+        if is_plugin_folder(root):
+            found.problems.append(
+                f"{source} entry {str(root)!r} is itself a plugin folder (it holds conf/ and Python code), not a "
+                f"folder of plugin folders: list its parent {str(root.parent)!r} instead"
+            )
+            continue
         for plugin in folder_plugins(root, source):
             key = plugin.folder.resolve()
             if key not in seen:
@@ -136,6 +142,13 @@ def discover(cwd: Path | None = None, environ: Mapping[str, str] | None = None) 
             seen.add(key)
             found.plugins.append(plugin)
     return found
+
+
+def is_plugin_folder(folder: Path) -> bool:
+    """``folder`` looks like one plugin (a ``conf/`` folder beside Python code), not like a root of plugins."""
+    if not (folder / "conf").is_dir():
+        return False
+    return (folder / "__init__.py").is_file() or bool(_top_level_modules(folder))
 
 
 def folder_plugins(root: Path, source: str) -> list[Plugin]:

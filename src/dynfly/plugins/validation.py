@@ -22,6 +22,8 @@ if TYPE_CHECKING:
 
 #: batch size of the dummy intent the contract check runs on.
 CHECK_BATCH = 2
+#: tokens M of the dummy token context ``[B, M, D]`` a plugin head is also checked on (:func:`instantiate_head`).
+CHECK_TOKENS = 3
 
 
 def origin_of(target: str, discovery: Discovery | None = None) -> str:
@@ -105,8 +107,8 @@ def check_head(
 
     Checks: a ``TrajectoryHead`` subclass that implements ``loss`` and ``generate``; ``head.horizon == horizon``;
     ``generate(Intent(context [2, D], target [2, 3]))`` (and ``[2, tokens, D]`` tokens when ``tokens`` is set)
-    returns finite ``[2, horizon, 3]``; ``loss(intent, expert [2, horizon, 3])`` returns a dict whose ``"loss"``
-    is a finite scalar (carrying a gradient when the head has trainable parameters). The head's RNG streams,
+    returns finite ``[2, horizon, 3]``; ``loss(intent, expert [2, horizon, 3])`` on the same intents returns a
+    dict whose ``"loss"`` is a finite scalar (carrying a gradient when the head has trainable parameters). The head's RNG streams,
     buffers and train/eval mode are restored afterwards. Raises :class:`PluginError` naming ``origin``.
     """
     import torch
@@ -149,13 +151,16 @@ def check_head(
         try:
             head.eval()
             for intent in intents:
+                what = f"{name}.generate({_shapes(intent)})"
                 with torch.no_grad():
-                    out = _call(origin, f"{name}.generate(intent)", lambda i=intent: head.generate(i))
+                    out = _call(origin, what, lambda i=intent: head.generate(i))
                 _check_waypoints(origin, name, out, intent, horizon)
             head.train()
-            with torch.enable_grad():
-                terms = _call(origin, f"{name}.loss(intent, expert)", lambda: head.loss(intents[0], expert))
-            _check_terms(origin, name, head, terms)
+            for intent in intents:
+                with torch.enable_grad():
+                    what = f"{name}.loss({_shapes(intent)}, expert)"
+                    terms = _call(origin, what, lambda i=intent: head.loss(i, expert))
+                _check_terms(origin, name, head, terms)
         finally:
             head.train(was_training)
             with torch.no_grad():
@@ -185,13 +190,15 @@ def check_front_end(front_end: nn.Module, origin: str) -> None:
 def instantiate_head(
     cfg: Any, *, dyn_loss: Any, context_dim: int, horizon: int, option: str | None = None
 ) -> nn.Module:
-    """``hydra.utils.instantiate(cfg, dyn_loss=dyn_loss)`` then :func:`check_head`; every failure a PluginError.
+    """``hydra.utils.instantiate(cfg, dyn_loss=dyn_loss)`` then :func:`check_head` on a ``[B, D]`` and a token
+    ``[B, CHECK_TOKENS, D]`` context (the contract allows both); every failure a PluginError.
 
     ``cfg``: the composed ``head`` node; ``option``: its option name (``hydra.runtime.choices.head``), used to
     name the yaml in messages.
     """
     head = _instantiate("head", cfg, option, dyn_loss=dyn_loss)
-    check_head(head, context_dim, horizon, describe_config("head", _target(cfg), option))
+    origin = describe_config("head", _target(cfg), option)
+    check_head(head, context_dim, horizon, origin, tokens=CHECK_TOKENS)
     return head
 
 
@@ -237,7 +244,7 @@ def _call(origin: str, what: str, fn: Callable[[], Any]) -> Any:
 def _check_waypoints(origin: str, name: str, out: Any, intent: Any, horizon: int) -> None:
     import torch
 
-    shapes = f"Intent(context {list(intent.context.shape)}, target {list(intent.target.shape)})"
+    shapes = _shapes(intent)
     expected = (CHECK_BATCH, horizon, 3)
     if not isinstance(out, torch.Tensor):
         raise PluginError(f"{origin}: {name}.generate({shapes}) returned {type(out).__name__}, not a Tensor")
@@ -248,6 +255,11 @@ def _check_waypoints(origin: str, name: str, out: Any, intent: Any, horizon: int
         )
     if not torch.isfinite(out).all():
         raise PluginError(f"{origin}: {name}.generate({shapes}) returned non-finite waypoints")
+
+
+def _shapes(intent: Any) -> str:
+    """``Intent(context [2, D], target [2, 3])``: the dummy intent as messages name it."""
+    return f"Intent(context {list(intent.context.shape)}, target {list(intent.target.shape)})"
 
 
 def _check_terms(origin: str, name: str, head: nn.Module, terms: Any) -> None:
