@@ -49,7 +49,9 @@ def test_metrics_record_the_eval_settings_and_the_log_names_the_differences(
     assert written["eval"]["steps"] == 2 and written["eval"]["max_steps"] == 200  # eval.yaml's default, kept
     assert written["eval"]["splits"] == ["test_seen"] and written["eval"]["device"] == "cpu"
     assert written["closed_loop_device"] == "cpu"
-    assert written["warnings"] == ["eval.steps=2 has no effect: the MLPHead has no sampler (it plans in one pass)"]
+    assert written["warnings"] == [
+        "eval.steps=2 has no effect: the MLPHead has no sampler (it plans in one pass)"
+    ]
     said = [r.getMessage() for r in caplog.records if r.getMessage().startswith("the training run's")]
     assert said == [
         "the training run's closed loop used eval.splits=[test_seen,unseen_map,unseen_object]; this evaluation "
