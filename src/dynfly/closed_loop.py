@@ -194,7 +194,11 @@ def run_closed_loop(
 
     world = source.world()
     if world is None:
-        log.warning("data source %r has no closed-loop world; skipping the closed-loop test", source.name)
+        log.warning(
+            "data source %r has no closed-loop world: no closed-loop test (the open-loop test of eval.splits runs "
+            "instead)",
+            source.name,
+        )
         return {}
     logs = fly_splits(
         world, source, world.expert_policy if policy is None else policy, eval_cfg, horizon, history

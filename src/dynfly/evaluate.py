@@ -62,6 +62,7 @@ def evaluate(cfg: DictConfig) -> dict[str, Any]:
     from dynfly.checks import choice, count
     from dynfly.closed_loop import check_eval_settings, closed_loop_policy, run_closed_loop
     from dynfly.heads.inference import apply_inference_settings
+    from dynfly.open_loop_test import open_loop_test_without_world
     from dynfly.run_info import git_revision, write_metrics
     from dynfly.train import POLICIES, output_dir
 
@@ -92,6 +93,7 @@ def evaluate(cfg: DictConfig) -> dict[str, Any]:
     closed = run_closed_loop(
         datamodule.source, policy, cfg.eval, int(run_cfg.horizon), int(datamodule.history), out
     )
+    open_test = {} if closed else open_loop_test_without_world(policy, datamodule, cfg.eval)
     metrics = {
         "status": "ok",
         "task_name": cfg.task_name,
@@ -106,6 +108,8 @@ def evaluate(cfg: DictConfig) -> dict[str, Any]:
     }
     if cfg.policy != "expert":
         metrics["closed_loop_device"] = str(device)
+    if open_test:
+        metrics["open_loop_test"] = open_test
     if eval_warnings:
         metrics["warnings"] = eval_warnings
     write_metrics(out / "metrics.json", **metrics)

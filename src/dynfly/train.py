@@ -47,6 +47,7 @@ def train(cfg: DictConfig) -> dict[str, Any]:
     from dynfly.build import build_datamodule, build_module, build_trainer, check_config
     from dynfly.checks import choice, count
     from dynfly.closed_loop import check_eval_settings, closed_loop_policy, run_closed_loop
+    from dynfly.open_loop_test import open_loop_test_without_world
     from dynfly.resume import check_resume_checkpoint
     from dynfly.run_info import git_revision, hydra_choices, write_metrics
 
@@ -95,7 +96,8 @@ def train(cfg: DictConfig) -> dict[str, Any]:
         results = trainer.validate(module, datamodule=datamodule, verbose=False)
         open_loop = {k.removeprefix("val/"): float(v) for k, v in (results[0] if results else {}).items()}
 
-    closed = {}
+    closed: dict = {}
+    open_test: dict = {}
     eval_warnings: list[str] = []
     if cfg.closed_loop and trainer.is_global_zero:
         pl.seed_everything(int(cfg.seed), workers=True)
@@ -105,6 +107,8 @@ def train(cfg: DictConfig) -> dict[str, Any]:
         closed = run_closed_loop(
             datamodule.source, policy, cfg.eval, int(cfg.horizon), int(datamodule.history), out, loggers
         )
+        if not closed:
+            open_test = open_loop_test_without_world(policy, datamodule, cfg.eval)
     metrics = {
         "status": "ok",
         "task_name": cfg.task_name,
@@ -118,8 +122,10 @@ def train(cfg: DictConfig) -> dict[str, Any]:
         "open_loop": open_loop,
         "closed_loop": closed,
     }
-    if closed and cfg.policy == "model":
+    if (closed or open_test) and cfg.policy == "model":
         metrics["closed_loop_device"] = str(device)
+    if open_test:
+        metrics["open_loop_test"] = open_test
     if eval_warnings:
         metrics["warnings"] = eval_warnings
     if trainer.is_global_zero:

@@ -101,3 +101,7 @@ class DynflyDataModule(pl.LightningDataModule):
 
     def val_dataloader(self) -> DataLoader:
         return self._loader("val", False, self.eval_batch_size)
+
+    def eval_dataloader(self, split: str) -> DataLoader:
+        """Any split in order, at the evaluation batch size (the open-loop test of a world-less source)."""
+        return self._loader(split, False, self.eval_batch_size)

@@ -1,0 +1,82 @@
+"""The open-loop test of a world-less source: ADE / FDE against a hand-computed offset, every split, and train
+recording it where OpenUAV has no closed loop (it evaluated nothing and reported success)."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+import torch
+from openuav_tree import straight, write_episode
+
+from dynfly.data import schema
+from dynfly.data.datamodule import DynflyDataModule
+from dynfly.data.openuav import OpenUAVSource
+from dynfly.open_loop_test import open_loop_test, open_loop_test_without_world
+from helpers import composed
+
+
+@pytest.fixture()
+def tree(tmp_path):
+    seen = write_episode(
+        tmp_path,
+        "NewYorkCity",
+        "a",
+        *straight(41, np.array([0, 0, -10.0]), np.array([1.0, 0, 0]), [0, 0, 0, 1]),
+        [40, 0, -10],
+    )
+    unseen = write_episode(
+        tmp_path,
+        "Carla_Town03",
+        "b",
+        *straight(31, np.array([0, 0, -5.0]), np.array([0, 1.0, 0]), [0, 0, 0, 1]),
+        [0, 30, -5],
+    )
+    entries = [{"json": str(seen), "frame": f} for f in range(8)]
+    (tmp_path / "trainset.json").write_text(json.dumps(entries))
+    (tmp_path / "seen_valset.json").write_text(json.dumps(entries[:5]))
+    (tmp_path / "unseen_valset.json").write_text(
+        json.dumps([{"json": str(unseen), "frame": f} for f in range(4)])
+    )
+    return tmp_path
+
+
+def test_ade_and_fde_of_a_known_offset_on_every_split(tree, caplog) -> None:
+    data = DynflyDataModule(OpenUAVSource(tree, val_holdout=0.0), horizon=7, history=4, batch_size=3)
+
+    def shifted(
+        batch: dict[str, torch.Tensor],
+    ) -> torch.Tensor:  # every waypoint 3 m right, 4 m down: 5 m off
+        return batch[schema.WAYPOINTS].float() + torch.tensor([0.0, 3.0, 4.0])
+
+    with caplog.at_level("WARNING"):
+        result = open_loop_test(shifted, data, ["test_seen", "unseen_map", "unseen_object"])
+    assert set(result) == {"test_seen", "unseen_map"}  # no unseen_object episode: skipped, and said so
+    assert result["test_seen"]["n"] == 5 and result["unseen_map"]["n"] == 4
+    for split in result.values():
+        assert math.isclose(split["ADE"], 5.0, rel_tol=1e-6) and math.isclose(split["FDE"], 5.0, rel_tol=1e-6)
+        assert math.isclose(split["SmoothMean"], 0.0, abs_tol=1e-6)  # the straight expert paths, shifted
+    assert any("split unseen_object skipped" in r.getMessage() for r in caplog.records)
+
+
+def test_train_records_the_open_loop_test_where_there_is_no_world(tree, tmp_path) -> None:
+    from dynfly.train import train
+
+    overrides = [
+        "debug=fast",
+        "head=mlp",
+        "data=openuav",
+        f"data.source.root={tree}",
+        "data.source.split_files.val=seen_valset.json",
+    ]
+    with composed(overrides, output_dir=tmp_path / "run") as cfg:
+        metrics = train(cfg)
+        world = OpenUAVSource(tree).world()
+    assert world is None and metrics["closed_loop"] == {}
+    test = metrics["open_loop_test"]
+    assert set(test) == {"test_seen", "unseen_map"} and test["test_seen"]["n"] == 5
+    assert all(math.isfinite(split["ADE"]) and split["ADE"] > 0 for split in test.values())
+    assert json.loads((tmp_path / "run" / "metrics.json").read_text())["open_loop_test"] == test
+    assert open_loop_test_without_world(None, None, cfg.eval) == {}  # the expert flies nothing to test
