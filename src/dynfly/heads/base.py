@@ -39,15 +39,24 @@ def pool_context(context: Tensor) -> Tensor:
     return context.mean(dim=1) if context.dim() == 3 else context
 
 
+def _as_float(name: str, value: object) -> Tensor:
+    """``intent.<name>`` as a float tensor: float64 and integer inputs (an API caller's numpy-born data) become
+    float32, the dtype of the heads' weights; float32 / bf16 / fp16 (autocast, bf16 front-ends) pass as they are."""
+    if not torch.is_tensor(value):
+        raise ValueError(f"head: intent.{name} must be a torch.Tensor, got {type(value).__name__}")
+    return value if value.dtype in (torch.float32, torch.bfloat16, torch.float16) else value.float()
+
+
 def head_inputs(intent: Intent, context_dim: int) -> tuple[Tensor, Tensor]:
-    """The pooled context ``[B, D]`` and the target ``[B, 3]`` of ``intent``, checked against ``context_dim``."""
-    context = pool_context(intent.context)
+    """The pooled context ``[B, D]`` and the target ``[B, 3]`` of ``intent``, checked against ``context_dim``
+    (float64 / integer inputs cast to float32)."""
+    context = pool_context(_as_float("context", intent.context))
     if context.dim() != 2 or context.shape[-1] != context_dim:
         raise ConfigError(
             f"head: intent.context has shape {tuple(intent.context.shape)}, expected [B, {context_dim}] or "
             f"[B, M, {context_dim}] (head.context_dim={context_dim}; check front_end.context_dim)"
         )
-    target = intent.target
+    target = _as_float("target", intent.target)
     if target.shape != (context.shape[0], 3):
         raise ValueError(
             f"head: intent.target must be [B, 3] = {(context.shape[0], 3)}, got {tuple(target.shape)}"
