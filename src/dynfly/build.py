@@ -111,7 +111,23 @@ def build_head(cfg: DictConfig) -> TrajectoryHead:
 
 
 def build_datamodule(cfg: DictConfig):
-    return _instantiate(cfg.data, "data")
+    """The data module of ``cfg.data``, its source checked against the front-end it feeds."""
+    datamodule = _instantiate(cfg.data, "data")
+    check_front_end_fits_source(cfg, datamodule.source)
+    return datamodule
+
+
+def check_front_end_fits_source(cfg: DictConfig, source: object) -> None:
+    """A source of precomputed context (``data=features``: its ``context_shape`` ``[D]`` or ``[M, D]``) must have
+    the width ``front_end.context_dim``; checked when the data is built, before the fit (it was found at the first
+    validation batch)."""
+    shape = getattr(source, "context_shape", None)
+    width = OmegaConf.select(cfg, "front_end.context_dim")
+    if shape and width is not None and int(width) != int(shape[-1]):
+        raise ConfigError(
+            f"front_end.context_dim={width} but the features at data.source.path={str(source.path)!r} hold context "
+            f"{list(shape)} (width {shape[-1]}): set size.context_dim={shape[-1]}"
+        )
 
 
 def build_source(cfg: DictConfig):

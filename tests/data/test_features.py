@@ -173,3 +173,24 @@ def test_a_bad_shard_is_named_when_the_split_is_read(features, change, message):
         _rewrite_shard(path, change.get("tensors"), change.get("metadata"))
     with pytest.raises(DataError, match=message):
         FeaturesSource(path).dataset("train", 7, 4)
+
+
+def test_a_front_end_of_another_width_is_named_when_the_data_is_built(features, tmp_path):
+    """Found at the first validation batch before, after the setup."""
+    from dynfly.build import build_datamodule
+    from dynfly.errors import ConfigError
+    from helpers import composed
+
+    path = features[0]
+    base = ["data=features", f"data.source.path={path}", "front_end=precomputed"]
+    with composed([*base, "size.context_dim=8"], output_dir=tmp_path) as cfg:
+        assert build_datamodule(cfg).source.context_shape == (4, 8)
+    with (
+        composed([*base, "size.context_dim=16"], output_dir=tmp_path) as cfg,
+        pytest.raises(
+            ConfigError,
+            match=r"front_end\.context_dim=16 but the features at data\.source\.path=.* hold context \[4, 8\] "
+            r"\(width 8\): set size\.context_dim=8",
+        ),
+    ):
+        build_datamodule(cfg)
