@@ -262,6 +262,18 @@ def test_bad_settings(tree):
             r"trajectory_raw_detailed\[2\]\.position",
             "not numbers",
         ),
+        (
+            "mark.json",
+            lambda d: d.__setitem__("target", "here"),
+            "target",
+            "expected an object with 'position'",
+        ),
+        (
+            "merged_data.json",
+            lambda d: d["conversations"][0].pop("value"),
+            r"conversations\[0\]\.value",
+            "missing",
+        ),
     ],
 )
 def test_a_record_of_the_wrong_type_is_named_not_a_traceback(tree, rel, mutate, field, reason):
@@ -332,3 +344,12 @@ def test_a_16_bit_depth_png_is_named_not_rescaled(tree):
     source = OpenUAVSource(tree)  # not strict: the episode is skipped, and said to be
     assert len(source.dataset("train", 7, 4)) == 0
     assert "16-bit" in source.skipped[0].reason
+
+
+def test_a_split_entry_that_is_not_an_object_is_named_by_its_index(tree):
+    (tree / "trainset.json").write_text(json.dumps(["NewYorkCity/a/merged_data.json", {"json": "x"}]))
+    source = OpenUAVSource(tree)
+    assert len(source.dataset("train", 7, 4)) == 0
+    fields = {s.field: s.reason for s in source.skipped}
+    assert fields["[0]"] == "expected an object with 'json', got 'NewYorkCity/a/merged_data.json'"
+    assert fields["[1].frame"] == "missing"

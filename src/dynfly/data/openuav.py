@@ -155,9 +155,16 @@ def _read_json(path: Path, what: str) -> Any:
         raise OpenUAVFormatError(path, what, f"bad json ({exc})") from exc
 
 
-def _field(data: Any, key: str, file: Path) -> Any:
-    if not isinstance(data, dict) or key not in data:
-        raise OpenUAVFormatError(file, key, "missing")
+def _field(data: Any, key: str, file: Path, at: str = "") -> Any:
+    """``data[key]``; an error names the field by its path in the file (``at``: the path of ``data`` itself, e.g.
+    ``target`` or ``conversations[0]``) and says whether ``data`` lacks it or is not an object at all."""
+    field = f"{at}.{key}" if at else key
+    if not isinstance(data, dict):
+        raise OpenUAVFormatError(
+            file, at or field, f"expected an object with {key!r}, got {str(data)[:60]!r}"
+        )
+    if key not in data:
+        raise OpenUAVFormatError(file, field, "missing")
     return data[key]
 
 
@@ -265,16 +272,14 @@ class OpenUAVSource:
                 )
             for i, item in enumerate(data):
                 try:
-                    rel = _field(item, "json", path)
-                    frame = _field(item, "frame", path)
+                    rel = _field(item, "json", path, f"[{i}]")
+                    frame = _field(item, "frame", path, f"[{i}]")
                     if not isinstance(rel, str):
                         raise OpenUAVFormatError(path, f"[{i}].json", f"expected a path string, got {rel!r}")
                     if isinstance(frame, bool) or not isinstance(frame, int) or frame < 0:
                         raise OpenUAVFormatError(path, f"[{i}].frame", f"expected an int >= 0, got {frame!r}")
                     entries.append((rel, frame))
                 except OpenUAVFormatError as exc:
-                    if exc.field in ("json", "frame"):
-                        exc = OpenUAVFormatError(path, f"[{i}].{exc.field}", exc.reason)
                     self._skip(exc)
                     self._malformed[key] = self._malformed.get(key, 0) + 1
         self._entries[key] = entries
@@ -298,14 +303,22 @@ class OpenUAVSource:
             raise OpenUAVFormatError(merged, "trajectory_raw_detailed", "expected a list of >= 2 poses")
         reference = np.stack(
             [
-                _vector(_field(p, "position", merged), 3, merged, f"trajectory_raw_detailed[{i}].position")
+                _vector(
+                    _field(p, "position", merged, f"trajectory_raw_detailed[{i}]"),
+                    3,
+                    merged,
+                    f"trajectory_raw_detailed[{i}].position",
+                )
                 for i, p in enumerate(raw)
             ]
         )
         orientation = np.stack(
             [
                 _vector(
-                    _field(p, "orientation", merged), 4, merged, f"trajectory_raw_detailed[{i}].orientation"
+                    _field(p, "orientation", merged, f"trajectory_raw_detailed[{i}]"),
+                    4,
+                    merged,
+                    f"trajectory_raw_detailed[{i}].orientation",
                 )
                 for i, p in enumerate(raw)
             ]
@@ -336,7 +349,7 @@ class OpenUAVSource:
         conv = _field(data, "conversations", merged)
         if not isinstance(conv, list) or not conv or not isinstance(conv[0], dict):
             raise OpenUAVFormatError(merged, "conversations", "expected a non-empty list of messages")
-        instruction = _field(conv[0], "value", merged)
+        instruction = _field(conv[0], "value", merged, "conversations[0]")
         if not isinstance(instruction, str):
             raise OpenUAVFormatError(
                 merged, "conversations[0].value", f"expected a string, got {instruction!r}"
@@ -346,7 +359,10 @@ class OpenUAVSource:
         mark_path = folder / "mark.json"
         mark = _read_json(mark_path, "mark")
         target = _vector(
-            _field(_field(mark, "target", mark_path), "position", mark_path), 3, mark_path, "target.position"
+            _field(_field(mark, "target", mark_path), "position", mark_path, "target"),
+            3,
+            mark_path,
+            "target.position",
         )
         object_name = mark.get("object_name", "")
         if not isinstance(object_name, str):
