@@ -124,6 +124,9 @@ TOKENS_WRONG_SHAPE = GOOD_HEAD.replace(
 )
 
 
+FIXED_BATCH = GOOD_HEAD.replace(".reshape(-1, self.out_steps, 3)", ".reshape(2, self.out_steps, 3)")
+
+
 def build_plugin_head(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, code: str) -> Path:
     """Build the head of a plugin ``tok`` with ``code`` as its module (context_dim 8, horizon 7)."""
     module = unique("tok")
@@ -143,12 +146,17 @@ def build_plugin_head(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, code: str
     [
         (
             TOKENS_FAIL,
-            "ToyHead.generate(Intent(context [2, 3, 8], target [2, 3])) raised ValueError: tokens are not supported",
+            "ToyHead.generate(Intent(context [3, 3, 8], target [3, 3])) raised ValueError: tokens are not supported",
         ),
         (
             TOKENS_WRONG_SHAPE,
-            "ToyHead.generate(Intent(context [2, 3, 8], target [2, 3])) returned shape (2, 6, 3); the contract is "
-            "[B, T, 3] = (2, 7, 3)",
+            "ToyHead.generate(Intent(context [3, 3, 8], target [3, 3])) returned shape (3, 6, 3); the contract is "
+            "[B, T, 3] = (3, 7, 3)",
+        ),
+        (  # passes at B = 2, the only batch size checked before: it failed in training
+            FIXED_BATCH,
+            "ToyHead.generate(Intent(context [3, 3, 8], target [3, 3])) raised RuntimeError: shape '[2, 7, 3]' is "
+            "invalid for input of size 63",
         ),
     ],
 )

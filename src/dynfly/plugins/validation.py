@@ -103,13 +103,14 @@ def describe_config(group: str, target: str | None, option: str | None = None) -
 def check_head(
     head: nn.Module, context_dim: int, horizon: int, origin: str, *, tokens: int | None = None
 ) -> None:
-    """Run the :class:`~dynfly.heads.base.TrajectoryHead` contract on a dummy intent of B = 2.
+    """Run the :class:`~dynfly.heads.base.TrajectoryHead` contract on dummy intents of B = 2 (and B = 3).
 
     Checks: a ``TrajectoryHead`` subclass that implements ``loss`` and ``generate``; ``head.horizon == horizon``;
-    ``generate(Intent(context [2, D], target [2, 3]))`` (and ``[2, tokens, D]`` tokens when ``tokens`` is set)
-    returns finite ``[2, horizon, 3]``; ``loss(intent, expert [2, horizon, 3])`` on the same intents returns a
-    dict whose ``"loss"`` is a finite scalar (carrying a gradient when the head has trainable parameters). The head's RNG streams,
-    buffers and train/eval mode are restored afterwards. Raises :class:`PluginError` naming ``origin``.
+    ``generate(Intent(context [2, D], target [2, 3]))`` (and, when ``tokens`` is set, ``[3, tokens, D]`` tokens: a
+    second batch size too, so a head that hard-codes one fails here, not in training) returns finite
+    ``[B, horizon, 3]``; ``loss(intent, expert [B, horizon, 3])`` on the same intents returns a dict whose
+    ``"loss"`` is a finite scalar (carrying a gradient when the head has trainable parameters). The head's RNG
+    streams, buffers and train/eval mode are restored afterwards. Raises :class:`PluginError` naming ``origin``.
     """
     import torch
 
@@ -142,24 +143,26 @@ def check_head(
     rng_devices = [device] if device.type == "cuda" else []
     with torch.random.fork_rng(devices=rng_devices):
         torch.manual_seed(0)
-        context = torch.randn(CHECK_BATCH, context_dim, device=device, dtype=dtype)
-        target = torch.randn(CHECK_BATCH, 3, device=device, dtype=dtype)
-        expert = torch.randn(CHECK_BATCH, horizon, 3, device=device, dtype=dtype)
-        intents = [Intent(context, target)]
-        if tokens is not None:
-            intents.append(Intent(context[:, None].expand(-1, tokens, -1).contiguous(), target))
+        batches = [CHECK_BATCH] if tokens is None else [CHECK_BATCH, CHECK_BATCH + 1]
+        cases = []  # (intent, expert) per batch size: [B, D] context, then [B + 1, tokens, D] tokens
+        for b in batches:
+            context = torch.randn(b, context_dim, device=device, dtype=dtype)
+            if b != CHECK_BATCH:
+                context = context[:, None].expand(-1, tokens, -1).contiguous()
+            target = torch.randn(b, 3, device=device, dtype=dtype)
+            cases.append((Intent(context, target), torch.randn(b, horizon, 3, device=device, dtype=dtype)))
         try:
             head.eval()
-            for intent in intents:
+            for intent, _ in cases:
                 what = f"{name}.generate({_shapes(intent)})"
                 with torch.no_grad():
                     out = _call(origin, what, lambda i=intent: head.generate(i))
                 _check_waypoints(origin, name, out, intent, horizon)
             head.train()
-            for intent in intents:
+            for intent, expert in cases:
                 with torch.enable_grad():
                     what = f"{name}.loss({_shapes(intent)}, expert)"
-                    terms = _call(origin, what, lambda i=intent: head.loss(i, expert))
+                    terms = _call(origin, what, lambda i=intent, e=expert: head.loss(i, e))
                 _check_terms(origin, name, head, terms)
         finally:
             head.train(was_training)
@@ -245,7 +248,7 @@ def _check_waypoints(origin: str, name: str, out: Any, intent: Any, horizon: int
     import torch
 
     shapes = _shapes(intent)
-    expected = (CHECK_BATCH, horizon, 3)
+    expected = (intent.context.shape[0], horizon, 3)
     if not isinstance(out, torch.Tensor):
         raise PluginError(f"{origin}: {name}.generate({shapes}) returned {type(out).__name__}, not a Tensor")
     if tuple(out.shape) != expected:
