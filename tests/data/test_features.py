@@ -154,6 +154,7 @@ def _rewrite_shard(path, tensors=None, metadata=None):
             {"metadata": {"episode_ids": '{"a": 1}'}},
             r"metadata 'episode_ids' must be a list of episode names",
         ),
+        ({"metadata": {"other": "x"}}, r"train-00000\.safetensors: no 'episode_ids' metadata"),
         (
             {"tensors": {schema.EPISODE: torch.tensor([0.0, 0.0, 1.0])}},
             r"tensor 'episode' is torch\.float32, expected an integer dtype",

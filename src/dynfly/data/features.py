@@ -149,11 +149,18 @@ def _read_shard(file: Path) -> tuple[dict[str, Tensor], list[str]]:
             if missing:
                 raise DataError(f"{file}: tensors {missing} missing (has {sorted(keys)})")
             shard = {k: f.get_tensor(k) for k in FIELDS}
-            metadata = (f.metadata() or {}).get("episode_ids", "[]")
+            metadata = (f.metadata() or {}).get("episode_ids")
     except DataError:
         raise
     except Exception as exc:  # safetensors' own error types differ by version; any failure names the file
         raise DataError(f"{file}: not a readable safetensors shard ({type(exc).__name__}: {exc})") from exc
+    if metadata is None:
+        if shard[schema.TARGET].shape[0] == 0:
+            return shard, []
+        raise DataError(
+            f"{file}: no 'episode_ids' metadata, the names its 'episode' tensor indexes "
+            "(dynfly.export_features writes it)"
+        )
     try:
         ids = json.loads(metadata)
     except json.JSONDecodeError as exc:
