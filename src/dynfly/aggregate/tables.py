@@ -10,7 +10,7 @@ from pathlib import Path
 
 from omegaconf import DictConfig, OmegaConf
 
-from dynfly.aggregate.jobs import METRICS_FILE, Job, SweepStatus
+from dynfly.aggregate.jobs import Job, SweepStatus
 from dynfly.aggregate.overrides import Overrides, same_value, split_override, value_string, without_seed
 from dynfly.errors import ConfigError
 from dynfly.metrics.names import DIFFICULTIES, NAVIGATION_METRICS, REPORT_SPLITS
@@ -81,16 +81,14 @@ def group_jobs(status: SweepStatus, row_spec: DictConfig | dict | None) -> list[
 
 
 def _value(job: Job, split: str, level: str, metric: str) -> float | None:
+    """The job's metric, None where absent or NaN (a finished job's values are numbers: ``jobs.bad_metric`` fails
+    the job at load otherwise)."""
     try:
         value = job.result["closed_loop"][split][level][metric]  # type: ignore[index]
     except (KeyError, TypeError):
         return None
     if value is None:
         return None
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ConfigError(
-            f"{job.path / METRICS_FILE}: closed_loop.{split}.{level}.{metric} = {value!r} is not a number"
-        )
     value = float(value)
     return None if math.isnan(value) else value
 
