@@ -67,7 +67,7 @@ def check_eval_settings(eval_cfg: DictConfig, horizon: int | None = None) -> tor
     """Check every ``eval`` setting before anything is trained or flown (a :class:`ConfigError` names the first bad
     one): no unknown key, known splits, counts, distances, ``execute`` at most the ``horizon`` (it flies that many
     of the plan's waypoints), the device; returns the device of ``eval.device``."""
-    from dynfly.data.source import SPLITS
+    from dynfly.data.source import check_splits
 
     unknown_keys = sorted(set(eval_cfg) - set(EVAL_SETTINGS))
     if unknown_keys:
@@ -75,9 +75,7 @@ def check_eval_settings(eval_cfg: DictConfig, horizon: int | None = None) -> tor
     splits = eval_cfg.get("splits")
     if isinstance(splits, str) or not isinstance(splits, Sequence) or not splits:
         raise ConfigError(f"eval.splits={splits!r}: expected a non-empty list of splits, e.g. [test_seen]")
-    unknown = [split for split in splits if split not in SPLITS]
-    if unknown:
-        raise ConfigError(f"eval.splits: unknown split(s) {unknown}; known: {', '.join(SPLITS)}")
+    check_splits("eval.splits", splits)
     for name, least, optional in EVAL_COUNTS:
         count(f"eval.{name}", eval_cfg.get(name), least, optional)
     for name in EVAL_DISTANCES:

@@ -22,7 +22,7 @@ from torch.utils.data import DataLoader
 from dynfly.checks import count
 from dynfly.data import schema
 from dynfly.data.features import FeaturesWriter
-from dynfly.data.source import SPLITS, check_split
+from dynfly.data.source import SPLITS, check_split, check_splits
 from dynfly.errors import ConfigError
 from dynfly.front_ends.base import FrontEnd
 from dynfly.motion_layer import MotionLayer
@@ -123,9 +123,7 @@ def split_names(splits: Any) -> list[str]:
         return list(SPLITS)
     names = [s.strip() for s in splits.split(",")] if isinstance(splits, str) else [str(s) for s in splits]
     names = [s for s in names if s]
-    unknown = [s for s in names if s not in SPLITS]
-    if unknown:
-        raise ConfigError(f"splits={splits!r}: unknown split(s) {unknown}; known: {', '.join(SPLITS)}")
+    check_splits(f"splits={splits!r}", names)
     if not names:
         raise ConfigError(f"splits={splits!r}: names no split; known: {', '.join(SPLITS)}")
     return names

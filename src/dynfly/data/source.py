@@ -5,6 +5,7 @@ Split names are :data:`SPLITS`; ``test_unseen`` is reported as the union of ``un
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any, Protocol, runtime_checkable
 
 from torch.utils.data import Dataset
@@ -40,6 +41,15 @@ def check_split(split: str) -> str:
     if split not in SPLITS:
         raise ValueError(f"unknown split {split!r}; known splits: {', '.join(SPLITS)}")
     return split
+
+
+def check_splits(setting: str, names: Sequence[str]) -> list[str]:
+    """``names`` as a list, every one of :data:`SPLITS`; a :class:`ConfigError` starting with ``setting`` (how the
+    user wrote the list, e.g. ``eval.splits``) names the unknown ones."""
+    unknown = [name for name in names if name not in SPLITS]
+    if unknown:
+        raise ConfigError(f"{setting}: unknown split(s) {unknown}; known: {', '.join(SPLITS)}")
+    return list(names)
 
 
 def _ranked(episode_ids: list[str]) -> list[str]:
