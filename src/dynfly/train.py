@@ -55,13 +55,15 @@ def train(cfg: DictConfig) -> dict[str, Any]:
     count("seed", cfg.seed, 0)
     # checked before any data is built or step trained, so a bad setting cannot cost a whole fit
     check_config(cfg)
-    device = check_eval_settings(cfg.eval, int(cfg.horizon)) if cfg.closed_loop else None
-    count("eval.steps", cfg.eval.get("steps"), 1, optional=True)  # validation samples with it too
+    device = None
+    if cfg.closed_loop:
+        device = check_eval_settings(cfg.eval, int(cfg.horizon))
+    else:  # validation samples with it all the same
+        count("eval.steps", cfg.eval.get("steps"), 1, optional=True)
     out = output_dir(cfg)
     pl.seed_everything(int(cfg.seed), workers=True)
-    datamodule = build_datamodule(
-        cfg
-    )  # first: the module's initial weights are drawn after it (the seed's meaning)
+    # the data first: the module's initial weights are drawn after it (the seed's meaning)
+    datamodule = build_datamodule(cfg)
     module = build_module(cfg)
     fitted = cfg.policy == "model" and module.head.trainable
     if fitted:
@@ -70,14 +72,14 @@ def train(cfg: DictConfig) -> dict[str, Any]:
                 raise ConfigError(f"trainer.{key}=0 trains nothing (-1 or null: no limit)")
         check_resume_checkpoint(cfg.get("ckpt_path"), module, cfg)
     elif cfg.get("ckpt_path"):
+        why = (
+            "policy=expert"
+            if cfg.policy == "expert"
+            else f"the {type(module.head).__name__} has nothing to learn"
+        )
         raise ConfigError(
-            f"ckpt_path={cfg.ckpt_path!r} resumes training, but this run trains nothing ("
-            + (
-                "policy=expert"
-                if cfg.policy == "expert"
-                else f"the {type(module.head).__name__} has nothing to learn"
-            )
-            + f"); to evaluate a checkpoint: python -m dynfly.evaluate ckpt_path={cfg.ckpt_path}"
+            f"ckpt_path={cfg.ckpt_path!r} resumes training, but this run trains nothing ({why}); to evaluate a "
+            f"checkpoint: python -m dynfly.evaluate ckpt_path={cfg.ckpt_path}"
         )
     loggers = instantiate_named(cfg.get("logger"))
     callbacks = instantiate_named(cfg.get("callbacks"))
