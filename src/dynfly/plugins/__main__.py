@@ -16,15 +16,7 @@ from pathlib import Path
 from rich.table import Table
 
 from dynfly.console import wide_console
-from dynfly.plugins.catalog import (
-    MODEL_GROUPS,
-    Row,
-    collision_message,
-    collisions,
-    module_collisions,
-    plugin_problems,
-    rows,
-)
+from dynfly.plugins.catalog import MODEL_GROUPS, Row, discovery_problems, rows
 from dynfly.plugins.discovery import Discovery, discover, plugin_roots
 from dynfly.plugins.errors import PluginError
 from dynfly.plugins.validation import describe_config, resolve_target
@@ -60,12 +52,7 @@ def options_table(listing: list[Row]) -> Table:
 def problems(discovery: Discovery, listing: list[Row], check: bool) -> list[str]:
     """Every problem to print below the table: roots, skipped plugins, yaml syntax errors, plugins providing no
     option, module clashes and (``check``) imports."""
-    found = list(discovery.problems)
-    found += [f"{p.describe()} is skipped: {p.problem}" for p in discovery.plugins if not p.usable]
-    found += plugin_problems(discovery)
-    found += module_collisions(discovery)
-    clashes = collisions([row.option for row in listing])
-    found += [collision_message(group, name, providers) for (group, name), providers in clashes.items()]
+    found = discovery_problems(discovery, [row.option for row in listing])
     if check:
         for row in listing:
             if row.option.plugin is None or row.target is None:

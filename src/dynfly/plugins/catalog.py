@@ -143,6 +143,18 @@ def plugin_problems(discovery: Discovery) -> list[str]:
     return messages
 
 
+def discovery_problems(discovery: Discovery, options: list[ConfigOption]) -> list[str]:
+    """What is wrong with the plugins found, short of importing them: bad roots, skipped plugins, yaml syntax
+    errors, plugins providing no option, clashing module names and, among ``options``, clashing option names (the
+    start-up warnings and ``python -m dynfly.plugins``' problem lines)."""
+    found = list(discovery.problems)
+    found += [f"{p.describe()} is skipped: {p.problem}" for p in discovery.plugins if not p.usable]
+    found += plugin_problems(discovery)
+    found += module_collisions(discovery)
+    clashes = collisions(options)
+    return found + [collision_message(group, name, providers) for (group, name), providers in clashes.items()]
+
+
 def target_of(file: Path) -> str | None:
     """The top-level ``_target_`` of a yaml file (read as text, no composition), or ``None``."""
     try:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import warnings
 from typing import Any
 
-from dynfly.plugins.catalog import catalog, collision_message, collisions, module_collisions, plugin_problems
+from dynfly.plugins.catalog import catalog, discovery_problems
 from dynfly.plugins.discovery import Discovery, Plugin, activate, discover
 
 #: provider name of the search-path entries dynfly adds (``hydra.searchpath`` listings show it).
@@ -48,13 +48,7 @@ def extend_search_path(search_path: Any, discovery: Discovery | None = None) -> 
 def report_problems(discovery: Discovery) -> None:
     """Warn (once per message and process) about skipped plugins, yaml syntax errors, plugins providing no
     option and colliding option or module names."""
-    messages = list(discovery.problems)
-    messages += [f"{p.describe()} is skipped: {p.problem}" for p in discovery.plugins if not p.usable]
-    messages += plugin_problems(discovery)
-    clashes = collisions(catalog(discovery))
-    messages += [collision_message(group, name, found) for (group, name), found in clashes.items()]
-    messages += module_collisions(discovery)
-    for message in messages:
+    for message in discovery_problems(discovery, catalog(discovery)):
         if message not in _reported:
             _reported.add(message)
             warnings.warn(f"dynfly plugins: {message}", PluginWarning, stacklevel=2)
