@@ -225,9 +225,8 @@ class OpenUAVSource:
         self._episodes: dict[str, Episode | None] = {}
         self._splits: dict[str, tuple[list[Episode], list[tuple[int, int]]]] = {}
         self._counts: dict[str, dict[str, int]] = {}
-        self._malformed: dict[
-            str, int
-        ] = {}  # per split key: entries of its split file that could not be read
+        # per split key: the entries of its split file that could not be read
+        self._malformed: dict[str, int] = {}
 
     # ------------------------------------------------------------------------------------------ reporting
     def _skip(self, exc: OpenUAVFormatError) -> None:
