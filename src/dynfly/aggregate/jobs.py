@@ -10,6 +10,7 @@ from pathlib import Path
 import yaml
 
 from dynfly.aggregate.overrides import Overrides, canonical
+from dynfly.yaml_errors import yaml_error_mark
 
 METRICS_FILE = "metrics.json"
 OVERRIDES_FILE = ".hydra/overrides.yaml"
@@ -41,9 +42,8 @@ class _BadJobFile(Exception):
 
 def yaml_problem(error: yaml.YAMLError) -> str:
     """A YAML parse error in one line: ``what went wrong at line L, column C`` (1-based)."""
-    mark = getattr(error, "problem_mark", None)
-    problem = getattr(error, "problem", None) or " ".join(str(error).split())
-    return f"{problem} at line {mark.line + 1}, column {mark.column + 1}" if mark else problem
+    mark = yaml_error_mark(error)
+    return mark.problem if mark.line is None else f"{mark.problem} at line {mark.line}, column {mark.column}"
 
 
 def read_overrides(path: Path) -> Overrides:

@@ -22,6 +22,7 @@ from dynfly.plugins.discovery import (
     locate_module,
     scan_options,
 )
+from dynfly.yaml_errors import yaml_error_mark
 
 #: the groups whose options ``python -m dynfly.plugins`` lists by default.
 MODEL_GROUPS: tuple[str, ...] = ("head", "front_end")
@@ -110,11 +111,9 @@ def yaml_problems(plugin: Plugin) -> list[str]:
 
 def _yaml_error(file: Path, exc: Exception) -> str:
     """``FILE:LINE:COLUMN: YAML syntax error: PROBLEM (CONTEXT)`` of a PyYAML error (FILE alone when unmarked)."""
-    mark = getattr(exc, "problem_mark", None)
-    where = f"{file}:{mark.line + 1}:{mark.column + 1}" if mark is not None else str(file)
-    problem = getattr(exc, "problem", None) or str(exc)
-    context = getattr(exc, "context", None)
-    return f"{where}: YAML syntax error: {problem}" + (f" ({context})" if context else "")
+    mark = yaml_error_mark(exc)
+    where = str(file) if mark.line is None else f"{file}:{mark.line}:{mark.column}"
+    return f"{where}: YAML syntax error: {mark.problem}" + (f" ({mark.context})" if mark.context else "")
 
 
 def empty_plugin_problem(plugin: Plugin) -> str | None:
