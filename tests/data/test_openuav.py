@@ -274,6 +274,24 @@ def test_bad_settings(tree):
             r"conversations\[0\]\.value",
             "missing",
         ),
+        (  # finite in float64, inf once a batch is float32
+            "merged_data.json",
+            lambda d: d["trajectory_raw_detailed"][2].__setitem__("position", [1e308, 10.0, -10.0]),
+            r"trajectory_raw_detailed\[2\]\.position",
+            r"\[1e\+308, 10\.0, -10\.0\]: beyond 1e\+06 in magnitude",
+        ),
+        (
+            "mark.json",
+            lambda d: d["target"].__setitem__("position", [30.0, -2e6, -10.0]),
+            r"target\.position",
+            r"\[30\.0, -2000000\.0, -10\.0\]: beyond 1e\+06 in magnitude",
+        ),
+        (  # its norm overflows, and dividing by it gave a zero quaternion
+            "merged_data.json",
+            lambda d: d["trajectory_raw_detailed"][1].__setitem__("orientation", [1e300, 1e300, 0.0, 0.0]),
+            r"trajectory_raw_detailed\[1\]\.orientation",
+            "quaternion too large to normalise",
+        ),
     ],
 )
 def test_a_record_of_the_wrong_type_is_named_not_a_traceback(tree, rel, mutate, field, reason):

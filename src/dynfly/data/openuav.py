@@ -58,6 +58,9 @@ DEFAULT_SPLIT_FILES: dict[str, str | None] = {
 }
 DEFAULT_UNSEEN_MAPS: tuple[str, ...] = ("Carla_Town03", "ModularPark")
 VIEW_FOLDERS: dict[str, str] = {v: f"{v}camera" for v in schema.VIEWS}
+#: the largest world coordinate accepted, metres: the benchmark's maps span kilometres, and a value past float32's
+#: range (~3.4e38) would become inf only later, in a training batch
+POSITION_BOUND_M = 1e6
 
 
 class OpenUAVFormatError(DataError):
@@ -125,8 +128,9 @@ def resize_area(views: np.ndarray, size: tuple[int, int]) -> np.ndarray:
     return x.round().clamp(0, 255).to(torch.uint8).numpy()
 
 
-def _vector(value: Any, n: int, file: Path, field: str) -> np.ndarray:
-    """``value`` as ``float64 [n]``: a list of ``n`` finite JSON numbers (not strings, booleans or lists)."""
+def _vector(value: Any, n: int, file: Path, field: str, bound: float | None = None) -> np.ndarray:
+    """``value`` as ``float64 [n]``: a list of ``n`` finite JSON numbers (not strings, booleans or lists), each
+    of magnitude <= ``bound`` where one is given."""
     if not isinstance(value, list | tuple) or len(value) != n:
         got = f"length {len(value)}" if isinstance(value, list | tuple) else type(value).__name__
         raise OpenUAVFormatError(file, field, f"expected a list of {n} numbers, got {got}: {str(value)[:60]}")
@@ -135,6 +139,8 @@ def _vector(value: Any, n: int, file: Path, field: str) -> np.ndarray:
     out = np.asarray(value, dtype=np.float64)
     if not np.isfinite(out).all():
         raise OpenUAVFormatError(file, field, f"not finite: {value}")
+    if bound is not None and (np.abs(out) > bound).any():
+        raise OpenUAVFormatError(file, field, f"{value}: beyond {bound:g} in magnitude")
     return out
 
 
@@ -307,6 +313,7 @@ class OpenUAVSource:
                     3,
                     merged,
                     f"trajectory_raw_detailed[{i}].position",
+                    POSITION_BOUND_M,
                 )
                 for i, p in enumerate(raw)
             ]
@@ -323,9 +330,11 @@ class OpenUAVSource:
             ]
         )
         norms = np.linalg.norm(orientation, axis=1)
-        if (norms < 1e-6).any():
-            i = int(np.argmax(norms < 1e-6))
-            raise OpenUAVFormatError(merged, f"trajectory_raw_detailed[{i}].orientation", "zero quaternion")
+        unusable = (norms < 1e-6) | ~np.isfinite(norms)
+        if unusable.any():
+            i = int(np.argmax(unusable))
+            what = "zero quaternion" if norms[i] < 1e-6 else "quaternion too large to normalise"
+            raise OpenUAVFormatError(merged, f"trajectory_raw_detailed[{i}].orientation", what)
         orientation = orientation / norms[:, None]
         index = _field(data, "index", merged)
         if (
@@ -362,6 +371,7 @@ class OpenUAVSource:
             3,
             mark_path,
             "target.position",
+            POSITION_BOUND_M,
         )
         object_name = mark.get("object_name", "")
         if not isinstance(object_name, str):
