@@ -185,6 +185,25 @@ def test_rerun_names_exactly_the_incomplete_jobs(tmp_path: Path, capsys: pytest.
         assert any(o.startswith(f"hydra.sweep.dir={sweep}/rerun-") for o in command)
 
 
+@pytest.mark.parametrize("schema", ["file", "dynfly-file"])
+def test_rerun_without_a_config_dir_option_uses_the_apps_own_folder(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], schema: str
+) -> None:
+    """A sweep launched without ``-cd`` records only its app's folder, read through either file scheme."""
+    sweep = write_sweep(tmp_path)
+    multirun = OmegaConf.load(sweep / "multirun.yaml")
+    multirun.hydra.runtime.config_sources = [
+        {"path": "hydra.conf", "schema": "pkg", "provider": "hydra"},
+        {"path": str(tmp_path / "src" / "conf"), "schema": schema, "provider": "main"},
+    ]
+    OmegaConf.save(multirun, sweep / "multirun.yaml")
+    assert main([str(sweep), "--rerun-missing", "--no-figure"]) == 0
+    commands = {tuple(shlex.split(line)[:7]) for line in capsys.readouterr().out.strip().splitlines()}
+    assert commands == {
+        ("python", "-m", "dynfly.train", "-cd", str(tmp_path / "src" / "conf"), "-cn", "components")
+    }
+
+
 def test_rerun_into_the_sweep_completes_it(tmp_path: Path) -> None:
     sweep = write_sweep(tmp_path)
     # what the rerun writes: the missing job, finished, in a nested sweep folder

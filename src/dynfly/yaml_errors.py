@@ -26,3 +26,11 @@ def yaml_error_mark(error: Exception) -> YamlErrorMark:
         line=None if mark is None else mark.line + 1,
         column=None if mark is None else mark.column + 1,
     )
+
+
+def describe_yaml_error(file: object, error: Exception) -> str:
+    """``FILE:LINE:COLUMN: YAML syntax error: PROBLEM (CONTEXT)`` (``FILE`` alone when unmarked), the form editors
+    and terminals turn into a link to the place."""
+    mark = yaml_error_mark(error)
+    where = str(file) if mark.line is None else f"{file}:{mark.line}:{mark.column}"
+    return f"{where}: YAML syntax error: {mark.problem}" + (f" ({mark.context})" if mark.context else "")

@@ -69,7 +69,7 @@ def test_env_path_plugin_is_selectable_and_instantiates(
     monkeypatch.setenv("DYNFLY_PLUGIN_PATH", str(tmp_path / "root"))
     with initialize_config_dir(version_base="1.3", config_dir=str(fake_dynfly_conf(tmp_path))):
         cfg = compose("train", overrides=["head=toy"])
-        assert [e.path for e in plugin_entries()] == [f"file://{(plugin / 'conf').resolve()}"]
+        assert [e.path for e in plugin_entries()] == [f"dynfly-file://{(plugin / 'conf').resolve()}"]
     assert cfg.head._target_ == f"{module}.ToyHead" and cfg.head.context_dim == 8 and cfg.head.horizon == 7
     head = instantiate_head(cfg.head, dyn_loss=instantiate(cfg.loss), context_dim=8, horizon=7, option="toy")
     assert type(head).__module__ == module
@@ -135,6 +135,8 @@ def test_another_hydra_app_is_unaffected(tmp_path: Path, monkeypatch: pytest.Mon
     with initialize_config_dir(version_base="1.3", config_dir=str(other)):
         assert compose("config").name == "other"
         assert plugin_entries() == []
+        search_path = GlobalHydra.instance().config_loader().get_search_path().get_path()
+        assert not any(e.path.startswith("dynfly-file://") for e in search_path)  # read by Hydra's own source
         # no `head` group exists in this app: `+head=toy` stays a plain string value
         assert compose("config", overrides=["+head=toy"]).head == "toy"
     assert sys.path == path_before

@@ -10,6 +10,10 @@ from pathlib import Path
 from omegaconf import DictConfig, OmegaConf
 
 from dynfly.aggregate.overrides import SEED_KEY, Overrides, split_override, without_seed
+from hydra_plugins.dynfly_searchpath.config_source import SCHEME as DYNFLY_FILE_SCHEME
+
+#: the schemes of a config folder on disk: Hydra's own, and the one dynfly's apps read their folders through
+FILE_SCHEMAS = ("file", DYNFLY_FILE_SCHEME)
 
 
 def rerun_commands(
@@ -73,7 +77,7 @@ def _primary_config_dir(multirun: DictConfig) -> str | None:
     sources = {str(s.get("provider")): s for s in listed}
     for provider in ("command-line", "main"):
         source = sources.get(provider)
-        if source is not None and str(source.get("schema")) == "file":
+        if source is not None and str(source.get("schema")) in FILE_SCHEMAS:
             path = Path(str(source.get("path")))
             try:
                 return str(path.relative_to(Path.cwd()))

@@ -22,7 +22,7 @@ from dynfly.plugins.discovery import (
     locate_module,
     scan_options,
 )
-from dynfly.yaml_errors import yaml_error_mark
+from dynfly.yaml_errors import describe_yaml_error
 
 #: the groups whose options ``python -m dynfly.plugins`` lists by default.
 MODEL_GROUPS: tuple[str, ...] = ("head", "front_end")
@@ -105,15 +105,8 @@ def yaml_problems(plugin: Plugin) -> list[str]:
         except OSError as exc:
             messages.append(f"{plugin.describe()}: cannot read {file}: {exc.strerror or exc}")
         except yaml.YAMLError as exc:
-            messages.append(f"{plugin.describe()}: {_yaml_error(file, exc)}")
+            messages.append(f"{plugin.describe()}: {describe_yaml_error(file, exc)}")
     return messages
-
-
-def _yaml_error(file: Path, exc: Exception) -> str:
-    """``FILE:LINE:COLUMN: YAML syntax error: PROBLEM (CONTEXT)`` of a PyYAML error (FILE alone when unmarked)."""
-    mark = yaml_error_mark(exc)
-    where = str(file) if mark.line is None else f"{file}:{mark.line}:{mark.column}"
-    return f"{where}: YAML syntax error: {mark.problem}" + (f" ({mark.context})" if mark.context else "")
 
 
 def empty_plugin_problem(plugin: Plugin) -> str | None:

@@ -17,6 +17,8 @@ from pathlib import Path
 from hydra.core.config_search_path import ConfigSearchPath
 from hydra.plugins.search_path_plugin import SearchPathPlugin
 
+from hydra_plugins.dynfly_searchpath.config_source import SCHEME, read_files_through_dynfly
+
 #: search-path entries that name dynfly's config package.
 DYNFLY_PACKAGES = frozenset({"pkg://dynfly.conf", "pkg://dynfly/conf", "pkg://dynfly.conf/"})
 
@@ -51,7 +53,7 @@ def belongs_to_dynfly(search_path: ConfigSearchPath) -> bool:
             return True
         if path.startswith("pkg://"):
             continue
-        folder = path.removeprefix("file://").rstrip("/\\")
+        folder = path.removeprefix("file://").removeprefix(f"{SCHEME}://").rstrip("/\\")
         if Path(folder).parts[-2:] == ("dynfly", "conf"):
             return True
         own = dynfly_conf_dirs() if own is None else own
@@ -61,7 +63,8 @@ def belongs_to_dynfly(search_path: ConfigSearchPath) -> bool:
 
 
 class DynflySearchPathPlugin(SearchPathPlugin):
-    """Appends every usable dynfly plugin's ``conf/`` folder to the search path of dynfly's apps."""
+    """Appends every usable dynfly plugin's ``conf/`` folder to the search path of dynfly's apps, and has their
+    config folders read by :class:`~hydra_plugins.dynfly_searchpath.config_source.DynflyFileConfigSource`."""
 
     def manipulate_search_path(self, search_path: ConfigSearchPath) -> None:
         try:
@@ -70,6 +73,7 @@ class DynflySearchPathPlugin(SearchPathPlugin):
             from dynfly.plugins.search_path import extend_search_path
 
             extend_search_path(search_path)
+            read_files_through_dynfly(search_path.get_path())
         except Exception as exc:  # a broken plugin must never stop Hydra from starting
             warnings.warn(
                 f"dynfly plugins: search path not extended: {type(exc).__name__}: {exc}",
