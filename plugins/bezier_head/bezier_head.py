@@ -75,8 +75,8 @@ class BezierHead(TrajectoryHead):
 
     def control_points(self, intent: Intent) -> Tensor:
         """Control points ``[B, n_ctrl, 3]`` (body frame, metres) for the intent."""
-        context, target = head_inputs(intent, self.context_dim)
-        return self.net(torch.cat([context, target.to(context.dtype)], dim=-1)).reshape(-1, self.n_ctrl, 3)
+        context, target = head_inputs(intent, self.context_dim, self.weight_dtype)
+        return self.net(torch.cat([context, target], dim=-1)).reshape(-1, self.n_ctrl, 3)
 
     def decode(self, ctrl: Tensor) -> Tensor:
         """Waypoints ``[B, T, 3]`` of control points ``ctrl`` ``[B, n_ctrl, 3]``."""

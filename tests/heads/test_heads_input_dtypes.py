@@ -1,5 +1,5 @@
-"""Every built-in head takes float64 / integer intents as float32 (the MLP and B-spline heads raised torch's dtype
-error where the Spline-DiT cast), and names a non-tensor intent."""
+"""Every built-in head takes float64 / integer intents as float32, and bf16 / fp16 intents outside autocast (the MLP
+and B-spline heads raised torch's dtype error where the Spline-DiT cast), and names a non-tensor intent."""
 
 from __future__ import annotations
 
@@ -24,6 +24,45 @@ def test_a_float64_intent_plans_as_its_float32_copy(head: str, tmp_path) -> None
         double = model.generate(Intent(context.double(), target.double()), noise=noise)
     assert double.dtype == torch.float32
     torch.testing.assert_close(double, single)
+
+
+@pytest.mark.parametrize("low", [torch.bfloat16, torch.float16])
+@pytest.mark.parametrize("head", ["mlp", "bspline", "spline_dit"])
+def test_a_half_precision_intent_outside_autocast_plans_and_trains_as_its_float32_copy(
+    head: str, low: torch.dtype, tmp_path
+) -> None:
+    with composed([f"head={head}", "debug=fast"], output_dir=tmp_path) as cfg:
+        model = build_head(cfg).eval()
+    g = torch.Generator().manual_seed(0)
+    context = torch.randn(3, model.context_dim, generator=g).to(low)
+    target = torch.randn(3, 3, generator=g).to(low)
+    expert = torch.randn(3, model.horizon, 3, generator=g)
+    noise = torch.randn(3, model.n_ctrl, 3, generator=g) if head == "spline_dit" else None
+    upcast = Intent(context.float(), target.float())
+    with torch.no_grad():
+        planned = model.generate(Intent(context, target), noise=noise)
+        torch.testing.assert_close(planned, model.generate(upcast, noise=noise), rtol=0, atol=0)
+    assert planned.dtype == torch.float32
+    torch.manual_seed(1)  # the Spline-DiT's loss draws its flow time and noise
+    loss = model.loss(Intent(context, target), expert)["loss"]
+    torch.manual_seed(1)
+    torch.testing.assert_close(loss, model.loss(upcast, expert)["loss"], rtol=0, atol=0)
+    loss.backward()
+    assert all(p.grad is None or torch.isfinite(p.grad).all() for p in model.parameters())
+
+
+@pytest.mark.parametrize("head", ["mlp", "bspline"])
+def test_a_head_with_bf16_weights_takes_a_float32_intent(head: str, tmp_path) -> None:
+    """Lightning's ``bf16-true`` precision casts the weights, not the inputs."""
+    with composed([f"head={head}", "debug=fast"], output_dir=tmp_path) as cfg:
+        model = build_head(cfg).eval().to(torch.bfloat16)
+    assert model.weight_dtype == torch.bfloat16
+    context, target = torch.randn(3, model.context_dim), torch.randn(3, 3)
+    with torch.no_grad():
+        planned = model.generate(Intent(context, target))
+        expected = model.generate(Intent(context.bfloat16(), target.bfloat16()))
+    assert planned.dtype == torch.bfloat16
+    torch.testing.assert_close(planned, expected, rtol=0, atol=0)
 
 
 def test_a_numpy_intent_is_named() -> None:
