@@ -9,13 +9,19 @@ from __future__ import annotations
 import logging
 import warnings
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import hydra
 import torch
 from omegaconf import DictConfig
 
 from dynfly.errors import ConfigError
+
+if TYPE_CHECKING:
+    import lightning.pytorch as pl
+
+    from dynfly.data.datamodule import DynflyDataModule
+    from dynfly.module import MotionModule
 
 log = logging.getLogger(__name__)
 #: what ``policy`` flies: the trained model, or the expert's reference path (the tables' Human row)
@@ -44,55 +50,25 @@ def train(cfg: DictConfig) -> dict[str, Any]:
     """Fit (unless the head has nothing to learn or the policy is the expert), validate, test closed loop."""
     import lightning.pytorch as pl
 
-    from dynfly.build import build_datamodule, build_module, build_trainer, check_config
-    from dynfly.checks import choice, count
-    from dynfly.closed_loop import check_eval_settings, closed_loop_policy, run_closed_loop
+    from dynfly.build import build_datamodule, build_module, build_trainer
+    from dynfly.closed_loop import closed_loop_policy, run_closed_loop
     from dynfly.open_loop_test import open_loop_test_without_world
-    from dynfly.resume import check_resume_checkpoint
     from dynfly.run_info import git_revision, hydra_choices, write_metrics
 
-    choice("policy", cfg.policy, POLICIES)
-    count("seed", cfg.seed, 0)
     # checked before any data is built or step trained, so a bad setting cannot cost a whole fit
-    check_config(cfg)
-    device = None
-    if cfg.closed_loop:
-        device = check_eval_settings(cfg.eval, int(cfg.horizon))
-    else:  # validation samples with it all the same
-        count("eval.steps", cfg.eval.get("steps"), 1, optional=True)
+    device = check_run_settings(cfg)
     out = output_dir(cfg)
     pl.seed_everything(int(cfg.seed), workers=True)
     # the data first: the module's initial weights are drawn after it (the seed's meaning)
     datamodule = build_datamodule(cfg)
     module = build_module(cfg)
     fitted = cfg.policy == "model" and module.head.trainable
-    if fitted:
-        for key in ("max_epochs", "max_steps"):
-            if cfg.trainer.get(key) == 0:
-                raise ConfigError(f"trainer.{key}=0 trains nothing (-1 or null: no limit)")
-        check_resume_checkpoint(cfg.get("ckpt_path"), module, cfg)
-    elif cfg.get("ckpt_path"):
-        why = (
-            "policy=expert"
-            if cfg.policy == "expert"
-            else f"the {type(module.head).__name__} has nothing to learn"
-        )
-        raise ConfigError(
-            f"ckpt_path={cfg.ckpt_path!r} resumes training, but this run trains nothing ({why}); to evaluate a "
-            f"checkpoint: python -m dynfly.evaluate ckpt_path={cfg.ckpt_path}"
-        )
+    check_what_is_trained(cfg, module, fitted)
     loggers = instantiate_named(cfg.get("logger"))
     callbacks = instantiate_named(cfg.get("callbacks"))
     trainer: pl.Trainer = build_trainer(cfg, logger=loggers or False, callbacks=callbacks)
 
-    checkpoint = None
-    if fitted:
-        trainer.fit(module, datamodule=datamodule, ckpt_path=cfg.get("ckpt_path"))
-        checkpoint = _best_checkpoint(trainer)
-        if checkpoint:
-            state = torch.load(checkpoint, map_location="cpu", weights_only=False)["state_dict"]
-            module.load_state_dict(state)
-            log.info("closed-loop test uses checkpoint %s", checkpoint)
+    checkpoint = _fit(trainer, module, datamodule, cfg.get("ckpt_path")) if fitted else None
     open_loop: dict[str, float] = {}
     if cfg.policy == "model":
         results = trainer.validate(module, datamodule=datamodule, verbose=False)
@@ -135,6 +111,57 @@ def train(cfg: DictConfig) -> dict[str, Any]:
         log.info("metrics written to %s", out / "metrics.json")
     _finish_wandb(loggers)
     return metrics
+
+
+def check_run_settings(cfg: DictConfig) -> torch.device | None:
+    """Every setting that can be checked from the config alone (``policy``, ``seed``, the config's pairings, the
+    ``eval`` settings); returns the closed loop's device (None without a closed loop)."""
+    from dynfly.build import check_config
+    from dynfly.checks import choice, count
+    from dynfly.closed_loop import check_eval_settings
+
+    choice("policy", cfg.policy, POLICIES)
+    count("seed", cfg.seed, 0)
+    check_config(cfg)
+    if cfg.closed_loop:
+        return check_eval_settings(cfg.eval, int(cfg.horizon))
+    count("eval.steps", cfg.eval.get("steps"), 1, optional=True)  # validation samples with it all the same
+    return None
+
+
+def check_what_is_trained(cfg: DictConfig, module: MotionModule, fitted: bool) -> None:
+    """A fit must have steps to take, and a resume ``ckpt_path`` a fit to resume (and must fit ``module``)."""
+    from dynfly.resume import check_resume_checkpoint
+
+    if fitted:
+        for key in ("max_epochs", "max_steps"):
+            if cfg.trainer.get(key) == 0:
+                raise ConfigError(f"trainer.{key}=0 trains nothing (-1 or null: no limit)")
+        check_resume_checkpoint(cfg.get("ckpt_path"), module, cfg)
+    elif cfg.get("ckpt_path"):
+        why = (
+            "policy=expert"
+            if cfg.policy == "expert"
+            else f"the {type(module.head).__name__} has nothing to learn"
+        )
+        raise ConfigError(
+            f"ckpt_path={cfg.ckpt_path!r} resumes training, but this run trains nothing ({why}); to evaluate a "
+            f"checkpoint: python -m dynfly.evaluate ckpt_path={cfg.ckpt_path}"
+        )
+
+
+def _fit(
+    trainer: pl.Trainer, module: MotionModule, datamodule: DynflyDataModule, ckpt_path: str | None
+) -> str | None:
+    """Fit (resuming from ``ckpt_path`` when given) and load the best checkpoint's weights back into ``module``
+    for the tests; returns that checkpoint's path (None without a checkpoint callback)."""
+    trainer.fit(module, datamodule=datamodule, ckpt_path=ckpt_path)
+    checkpoint = _best_checkpoint(trainer)
+    if checkpoint:
+        state = torch.load(checkpoint, map_location="cpu", weights_only=False)["state_dict"]
+        module.load_state_dict(state)
+        log.info("closed-loop test uses checkpoint %s", checkpoint)
+    return checkpoint
 
 
 def _best_checkpoint(trainer) -> str | None:
