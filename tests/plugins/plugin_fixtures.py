@@ -72,6 +72,16 @@ def write_plugin(
     return plugin
 
 
+def write_toy_plugin(
+    root: Path, configs: dict[str, str] | None = None, code: str = GOOD_HEAD
+) -> tuple[Path, str]:
+    """``root/toy``: ``code`` (``ToyHead`` by default) in a module of a name no other test uses, the option
+    ``head=toy`` instantiating ``<module>.ToyHead``, and ``configs`` beside it. Returns the folder and the module."""
+    module = unique("toy_head")
+    toy = {"head/toy.yaml": head_yaml(f"{module}.ToyHead"), **(configs or {})}
+    return write_plugin(root, "toy", module, code, toy), module
+
+
 def write_installed_plugin(site: Path, dist: str, entry_name: str, package: str, option: str) -> Path:
     """A distribution installed into ``site`` (a folder to put on ``sys.path``): ``package/`` with a ToyHead and
     ``conf/head/<option>.yaml``, and ``<dist>-0.1.dist-info`` declaring ``[dynfly.plugins] entry_name = package``."""

@@ -12,7 +12,7 @@ from hydra import compose, initialize_config_dir
 from hydra._internal.core_plugins.file_config_source import FileConfigSource
 from hydra.core.config_search_path import SearchPathElement
 from hydra.errors import ConfigCompositionException
-from plugin_fixtures import GOOD_HEAD, head_yaml, unique, write_plugin
+from plugin_fixtures import write_toy_plugin
 from test_plugins_search_path import fake_dynfly_conf
 
 from hydra_plugins.dynfly_searchpath.config_source import DynflyFileConfigSource, read_files_through_dynfly
@@ -60,14 +60,7 @@ def test_file_entries_move_to_dynflys_scheme_and_others_stay() -> None:
 def test_composing_a_broken_plugin_option_names_its_file(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    module = unique("toy_head")
-    plugin = write_plugin(
-        tmp_path / "root",
-        "toy",
-        module,
-        GOOD_HEAD,
-        {"head/toy.yaml": head_yaml(f"{module}.ToyHead"), "head/broken.yaml": BROKEN_HEAD},
-    )
+    plugin, module = write_toy_plugin(tmp_path / "root", {"head/broken.yaml": BROKEN_HEAD})
     monkeypatch.setenv("DYNFLY_PLUGIN_PATH", str(tmp_path / "root"))
     with (
         pytest.warns(UserWarning, match="broken.yaml:4:7: YAML syntax error"),  # the start-up warning
@@ -80,7 +73,7 @@ def test_composing_a_broken_plugin_option_names_its_file(
 
 
 def test_train_reports_a_broken_plugin_option_in_one_line(tmp_path: Path) -> None:
-    write_plugin(tmp_path / "root", "toy", unique("toy_head"), GOOD_HEAD, {"head/broken.yaml": BROKEN_HEAD})
+    write_toy_plugin(tmp_path / "root", {"head/broken.yaml": BROKEN_HEAD})
     env = {**os.environ, "DYNFLY_PLUGIN_PATH": str(tmp_path / "root")}
     env.pop("HYDRA_FULL_ERROR", None)
     done = subprocess.run(

@@ -16,7 +16,7 @@ from hydra import compose, initialize_config_dir
 from hydra.core.config_search_path import SearchPathElement
 from hydra.core.global_hydra import GlobalHydra
 from hydra.utils import instantiate
-from plugin_fixtures import GOOD_HEAD, head_yaml, unique, write_installed_plugin, write_plugin
+from plugin_fixtures import head_yaml, unique, write_installed_plugin, write_toy_plugin
 
 from dynfly.plugins import PluginWarning, instantiate_head
 from dynfly.plugins.search_path import PROVIDER_PREFIX
@@ -62,10 +62,7 @@ class FakeSearchPath:
 def test_env_path_plugin_is_selectable_and_instantiates(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    module = unique("toy_head")
-    plugin = write_plugin(
-        tmp_path / "root", "toy", module, GOOD_HEAD, {"head/toy.yaml": head_yaml(f"{module}.ToyHead")}
-    )
+    plugin, module = write_toy_plugin(tmp_path / "root")
     monkeypatch.setenv("DYNFLY_PLUGIN_PATH", str(tmp_path / "root"))
     with initialize_config_dir(version_base="1.3", config_dir=str(fake_dynfly_conf(tmp_path))):
         cfg = compose("train", overrides=["head=toy"])
@@ -80,14 +77,7 @@ def test_env_path_plugin_is_selectable_and_instantiates(
 def test_built_in_options_keep_working_beside_plugins(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    module = unique("toy_head")
-    write_plugin(
-        tmp_path / "root",
-        "toy",
-        module,
-        "raise ImportError('broken on purpose')",
-        {"head/toy.yaml": head_yaml(f"{module}.ToyHead")},
-    )
+    write_toy_plugin(tmp_path / "root", code="raise ImportError('broken on purpose')")
     monkeypatch.setenv("DYNFLY_PLUGIN_PATH", str(tmp_path / "root"))
     with initialize_config_dir(version_base="1.3", config_dir=str(fake_dynfly_conf(tmp_path))):
         cfg = compose("train")
@@ -107,15 +97,8 @@ def test_entry_point_plugin_is_selectable(tmp_path: Path) -> None:
 
 
 def test_plugin_experiment_group_is_reachable(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    module = unique("toy_head")
     experiment = "# @package _global_\ndefaults:\n  - override /head: toy\nhorizon: 5\n"
-    write_plugin(
-        tmp_path / "root",
-        "toy",
-        module,
-        GOOD_HEAD,
-        {"head/toy.yaml": head_yaml(f"{module}.ToyHead"), "experiment/toy_exp.yaml": experiment},
-    )
+    _, module = write_toy_plugin(tmp_path / "root", {"experiment/toy_exp.yaml": experiment})
     monkeypatch.setenv("DYNFLY_PLUGIN_PATH", str(tmp_path / "root"))
     with initialize_config_dir(version_base="1.3", config_dir=str(fake_dynfly_conf(tmp_path))):
         cfg = compose("train", overrides=["+experiment=toy_exp"])
@@ -123,10 +106,7 @@ def test_plugin_experiment_group_is_reachable(tmp_path: Path, monkeypatch: pytes
 
 
 def test_another_hydra_app_is_unaffected(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    module = unique("toy_head")
-    write_plugin(
-        tmp_path / "root", "toy", module, GOOD_HEAD, {"head/toy.yaml": head_yaml(f"{module}.ToyHead")}
-    )
+    write_toy_plugin(tmp_path / "root")
     monkeypatch.setenv("DYNFLY_PLUGIN_PATH", str(tmp_path / "root"))
     other = tmp_path / "other_app" / "conf"
     other.mkdir(parents=True)
@@ -213,10 +193,7 @@ print(json.dumps({{"torch": "torch" in sys.modules, "dynfly_plugins": "dynfly.pl
 
 
 def test_hook_is_cheap_and_inert_for_other_apps_in_a_fresh_process(tmp_path: Path) -> None:
-    module = unique("toy_head")
-    write_plugin(
-        tmp_path / "root", "toy", module, GOOD_HEAD, {"head/toy.yaml": head_yaml(f"{module}.ToyHead")}
-    )
+    write_toy_plugin(tmp_path / "root")
     other = tmp_path / "other_app"
     other.mkdir()
     (other / "config.yaml").write_text("name: other\n")
