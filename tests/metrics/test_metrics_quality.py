@@ -10,7 +10,7 @@ import torch
 from episode_fixtures import line, make_log, reduce_like_ddp
 
 from dynfly.metrics.open_loop import OpenLoopError
-from dynfly.metrics.quality import TrajectoryQuality, path_quality, quality_values
+from dynfly.metrics.quality import TrajectoryQuality, batch_quality, path_quality, quality_values
 
 
 def test_straight_line_is_perfectly_smooth() -> None:
@@ -93,5 +93,46 @@ def test_batched_predictions_match_per_path_values() -> None:
     for name, value in vectorised.compute().items():
         assert float(value) == pytest.approx(np.mean([r[name] for r in per_path]), rel=1e-9)
         assert float(value) == pytest.approx(float(looped.compute()[name]), rel=1e-9)
-    with pytest.raises(ValueError, match="T>=3"):
-        vectorised.update(torch.zeros(2, 2, 3))
+
+
+def test_a_plan_that_repeats_a_point_gets_path_qualitys_values_not_a_90_degree_turn() -> None:
+    """A plan that stops repeats its last point: the zero-length step was a 90-degree turn in the vectorised
+    values (TurnMean 1.047 for this straight plan), where path_quality removes the repeat first."""
+    stopping = torch.tensor([[[1.0, 0, 0], [2, 0, 0], [3, 0, 0], [3, 0, 0], [3, 0, 0]]])
+    corner = torch.tensor([[[0.0, 0, 0], [1, 0, 0], [1, 0, 0], [1, 1, 0], [1, 2, 0]]])
+    rng = np.random.default_rng(1)
+    moving = torch.tensor(np.cumsum(rng.normal(size=(1, 5, 3)), axis=1))
+    batch = torch.cat([stopping, corner, moving])
+    values = batch_quality(batch)
+    for b, path in enumerate(batch):
+        for name, expected in path_quality(path.numpy()).items():
+            assert float(values[name][b]) == pytest.approx(expected, rel=1e-12, abs=1e-12)
+    assert float(values["TurnMean"][0]) == pytest.approx(0.0, abs=1e-4)
+    assert float(values["TurnMean"][1]) == pytest.approx(math.pi / 4, abs=1e-4)  # repeat removed: pi/2, 0
+
+
+def test_paths_of_fewer_than_three_distinct_points_are_left_out_of_the_batch_average() -> None:
+    metric = TrajectoryQuality()
+    metric.update(torch.zeros(2, 2, 3))  # horizon 2: no second difference (validation crashed here)
+    metric.update(torch.zeros(1, 7, 3))  # a plan that stays put
+    assert int(metric.episodes) == 0 and all(math.isnan(float(v)) for v in metric.compute().values())
+    assert all(torch.isnan(v).all() for v in batch_quality(torch.zeros(2, 2, 3)).values())
+    turn = torch.tensor([[[0.0, 0, 0], [1, 0, 0], [1, 1, 0]]])
+    metric.update(torch.cat([turn, torch.zeros(1, 3, 3)]))
+    assert int(metric.episodes) == 1
+    assert float(metric.compute()["TurnMean"]) == pytest.approx(math.pi / 2)
+
+
+def test_a_nan_plan_makes_the_average_nan_rather_than_being_left_out() -> None:
+    metric = TrajectoryQuality()
+    metric.update(torch.tensor([[[0.0, 0, 0], [1, 0, 0], [2, 0, 0]], [[float("nan")] * 3] * 3]))
+    assert int(metric.episodes) == 2 and math.isnan(float(metric.compute()["SmoothMean"]))
+
+
+def test_one_plain_path_and_a_bad_episode_log() -> None:
+    metric = TrajectoryQuality()
+    metric.update(torch.tensor([[0.0, 0, 0], [1, 0, 0], [1, 1, 0]]))  # one [N, 3] path, not N paths
+    assert int(metric.episodes) == 1 and float(metric.compute()["TurnMean"]) == pytest.approx(math.pi / 2)
+    bad = make_log(np.array([[0.0, 0, 0], [np.nan, 0, 0], [1.0, 1.0, 0]]), stopped=False, end_reason="stuck")
+    with pytest.raises(ValueError, match=r"EpisodeLog '.*': flown contains NaN or Inf"):
+        metric.update([bad])
