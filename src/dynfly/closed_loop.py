@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import logging
 import re
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from pathlib import Path
 
 import torch
@@ -13,10 +13,9 @@ from torch import Tensor
 
 from dynfly.checks import count, positive
 from dynfly.errors import ConfigError
+from dynfly.types import Policy
 
 log = logging.getLogger(__name__)
-
-Policy = Callable[[dict[str, Tensor]], Tensor]
 
 #: the values ``eval.device`` takes
 DEVICE_CHOICES = "auto, cpu, cuda, cuda:N"
@@ -38,10 +37,10 @@ def closed_loop_device(setting: str | None = "auto") -> torch.device:
             "False); use eval.device=auto or eval.device=cpu"
         )
     device = torch.device(value)
-    count = torch.cuda.device_count()
-    if device.index is not None and device.index >= count:
+    n_gpus = torch.cuda.device_count()
+    if device.index is not None and device.index >= n_gpus:
         raise ConfigError(
-            f"eval.device={setting!r}: this machine has {count} CUDA device(s): cuda:0..cuda:{count - 1}"
+            f"eval.device={setting!r}: this machine has {n_gpus} CUDA device(s): cuda:0..cuda:{n_gpus - 1}"
         )
     return device
 

@@ -10,21 +10,18 @@ of each sample. ``train`` and ``evaluate`` run it instead of the closed loop on 
 from __future__ import annotations
 
 import logging
-from collections.abc import Callable, Sequence
-
-from torch import Tensor
+from collections.abc import Sequence
 
 from dynfly.data import schema
 from dynfly.errors import ConfigError
 from dynfly.metrics.open_loop import OpenLoopError
 from dynfly.metrics.quality import TrajectoryQuality
+from dynfly.types import Policy
 
 log = logging.getLogger(__name__)
 
 
-def open_loop_test(
-    policy: Callable[[dict[str, Tensor]], Tensor], datamodule, splits: Sequence[str]
-) -> dict[str, dict[str, float]]:
+def open_loop_test(policy: Policy, datamodule, splits: Sequence[str]) -> dict[str, dict[str, float]]:
     """``{split: {"n", "ADE", "FDE", "SmoothMean", ...}}`` of ``policy`` (batch -> waypoints ``[B, T, 3]``, body
     frame, on the CPU) over each of ``splits`` of ``datamodule`` (a :class:`~dynfly.data.datamodule.DynflyDataModule`)."""
     results: dict[str, dict[str, float]] = {}
@@ -34,12 +31,12 @@ def open_loop_test(
         except ConfigError as exc:  # not exported / not in the split files, or empty
             log.warning("open-loop test: split %s skipped: %s", split, exc)
             continue
-        error, quality, samples = OpenLoopError(), TrajectoryQuality(), 0
+        error, quality = OpenLoopError(), TrajectoryQuality()
         for batch in loader:
             predicted = policy(batch)
             error.update(predicted, batch[schema.WAYPOINTS].float())
             quality.update(predicted)
-            samples += predicted.shape[0]
+        samples = int(error.episodes)
         values = {name: float(v) for name, v in {**error.compute(), **quality.compute()}.items()}
         results[split] = {"n": samples, **values}
         log.info(

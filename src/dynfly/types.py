@@ -6,10 +6,14 @@ Quaternions are ``[x, y, z, w]`` and rotate body vectors into the world frame.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
 from torch import Tensor
+
+#: what flies an episode: a batch of samples (``dynfly.data.schema`` keys) -> waypoints ``[B, T, 3]``, body frame
+Policy = Callable[[dict[str, Tensor]], Tensor]
 
 
 @dataclass

@@ -44,6 +44,11 @@ def _checked(log: EpisodeLog) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.nd
 def episode_success(log: EpisodeLog, success_radius: float = 20.0) -> bool:
     """Stopped and the last flown position is within ``success_radius`` metres (3-D) of the target object."""
     _, flown, _, target = _checked(log)
+    return _stopped_within(log, flown, target, success_radius)
+
+
+def _stopped_within(log: EpisodeLog, flown: np.ndarray, target: np.ndarray, success_radius: float) -> bool:
+    """SR's rule on checked arrays: the stop fired with the last of ``flown`` [N, 3] within the radius of ``target``."""
     return bool(log.stopped) and float(np.linalg.norm(flown[-1] - target)) <= success_radius
 
 
@@ -64,7 +69,7 @@ def navigation_values(
     references, flowns = [], []
     for e, log in enumerate(logs):
         reference, flown, commanded, target = _checked(log)
-        success = bool(log.stopped) and float(np.linalg.norm(flown[-1] - target)) <= success_radius
+        success = _stopped_within(log, flown, target, success_radius)
         oracle = (
             len(commanded) > 0 and float(np.linalg.norm(commanded - target, axis=1).min()) <= success_radius
         )

@@ -11,7 +11,7 @@ the renderer, the UAV and the detector run once per map and step.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 
 import numpy as np
 import torch
@@ -33,9 +33,8 @@ from dynfly.sim.lockstep import (
 from dynfly.sim.policies import ExpertPolicy
 from dynfly.sim.render import Renderer
 from dynfly.sim.uav import fly
-from dynfly.types import EpisodeLog
+from dynfly.types import EpisodeLog, Policy
 
-Policy = Callable[[dict[str, torch.Tensor]], torch.Tensor]
 PLOT_MARGIN = 15.0  # metres around an episode within which boxes are kept in its log (for plots)
 
 
