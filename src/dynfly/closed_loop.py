@@ -212,7 +212,10 @@ def run_closed_loop(
         from dynfly.sim.plots import plot_episodes
 
         pngs = plot_episodes(
-            logs, Path(output_dir) / "plots" / "closed_loop.png", n=int(eval_cfg.plot_episodes)
+            logs,
+            Path(output_dir) / "plots" / "closed_loop.png",
+            n=int(eval_cfg.plot_episodes),
+            success_radius=float(eval_cfg.success_radius),
         )
         _log_images(loggers, pngs)
     return report

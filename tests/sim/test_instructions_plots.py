@@ -58,3 +58,21 @@ def test_plot_episodes_writes_top_down_and_3d(tiny_source, tmp_path):
         assert img[..., :3].std() > 0.05  # not a blank canvas
     with pytest.raises(ValueError, match="no episode logs"):
         plot_episodes([], tmp_path / "none.png")
+
+
+def test_the_top_down_view_draws_the_evaluations_success_radius(tiny_source):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.patches import Circle
+
+    from dynfly.sim.plots import _draw_top_down
+
+    world = tiny_source.world()
+    (log,) = world.rollout(world.expert_policy, tiny_source.episodes("test_seen")[:1], progress=False)
+    fig, ax = plt.subplots()
+    _draw_top_down(ax, log, success_radius=12.5)
+    (circle,) = [p for p in ax.patches if isinstance(p, Circle)]
+    assert circle.radius == 12.5 and circle.center == (log.target_position[1], log.target_position[0])
+    plt.close(fig)
