@@ -56,6 +56,20 @@ FIELDS: tuple[str, ...] = (
 )
 
 
+class EpisodeIds:
+    """Episode names in first-seen order, each with its index (``index(name)`` adds an unseen one)."""
+
+    def __init__(self) -> None:
+        self.names: list[str] = []
+        self._index: dict[str, int] = {}
+
+    def index(self, name: str) -> int:
+        if name not in self._index:
+            self._index[name] = len(self.names)
+            self.names.append(name)
+        return self._index[name]
+
+
 class FeaturesDataset(Dataset):
     """In-memory samples of one split; ``episode_ids[i]`` names episode index ``i``."""
 
@@ -81,7 +95,7 @@ class FeaturesWriter:
         self.horizon, self.shard_size, self.info = int(horizon), int(shard_size), dict(info or {})
         self.context_shape: list[int] | None = None
         self._buffers: dict[str, list[dict[str, Tensor]]] = {}
-        self._ids: dict[str, list[str]] = {}
+        self._ids: dict[str, EpisodeIds] = {}
         self._shards: dict[str, list[str]] = {}
 
     def add(self, split: str, batch: dict[str, Tensor], episode_ids: list[str]) -> None:
@@ -99,15 +113,11 @@ class FeaturesWriter:
                 f"features: split {split!r}: 'episode' holds indexes {int(episode.min())}..{int(episode.max())}, "
                 f"outside its {len(episode_ids)} episode_ids"
             )
-        names = [episode_ids[int(i)] for i in episode]
-        ids = self._ids.setdefault(split, [])
-        lookup = {e: i for i, e in enumerate(ids)}
-        for name in names:
-            if name not in lookup:
-                lookup[name] = len(ids)
-                ids.append(name)
+        ids = self._ids.setdefault(split, EpisodeIds())
         item = {k: batch[k].detach().cpu().contiguous() for k in FIELDS}
-        item[schema.EPISODE] = torch.tensor([lookup[n] for n in names], dtype=torch.int64)
+        item[schema.EPISODE] = torch.tensor(
+            [ids.index(episode_ids[int(i)]) for i in episode], dtype=torch.int64
+        )
         self._buffers.setdefault(split, []).append(item)
         if sum(len(b[schema.TARGET]) for b in self._buffers[split]) >= self.shard_size:
             self._flush(split)
@@ -119,7 +129,10 @@ class FeaturesWriter:
         tensors = {k: torch.cat([p[k] for p in parts]) for k in FIELDS}
         tensors = {k: v.float() if v.is_floating_point() else v.long() for k, v in tensors.items()}
         name = f"{split}-{len(self._shards.get(split, [])):05d}.safetensors"
-        meta = {"split": split, "episode_ids": json.dumps(self._ids.get(split, []))}
+        meta = {
+            "split": split,
+            "episode_ids": json.dumps(self._ids[split].names if split in self._ids else []),
+        }
         save_file(tensors, str(self.path / name), metadata=meta)
         self._shards.setdefault(split, []).append(name)
 
@@ -218,8 +231,7 @@ class FeaturesSource:
                 f"available: {', '.join(self.splits) or 'none'}"
             )
         parts: dict[str, list[Tensor]] = {k: [] for k in FIELDS}
-        ids: list[str] = []
-        lookup: dict[str, int] = {}
+        ids = EpisodeIds()
         for name in shards:
             file = self.path / name
             if not file.is_file():
@@ -228,16 +240,12 @@ class FeaturesSource:
                 )
             shard, shard_ids = _read_shard(file)
             self._check_shard(file, shard, len(shard_ids))
-            for name in shard_ids:
-                if name not in lookup:
-                    lookup[name] = len(ids)
-                    ids.append(name)
-            remap = torch.tensor([lookup[name] for name in shard_ids], dtype=torch.int64)
+            remap = torch.tensor([ids.index(episode_id) for episode_id in shard_ids], dtype=torch.int64)
             shard[schema.EPISODE] = remap[shard[schema.EPISODE]]
             for k in FIELDS:
                 parts[k].append(shard[k])
         tensors = {k: torch.cat(v) for k, v in parts.items()}
-        ds = FeaturesDataset(tensors, ids)
+        ds = FeaturesDataset(tensors, ids.names)
         self._cache[split] = ds
         return ds
 

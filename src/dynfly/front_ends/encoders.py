@@ -212,7 +212,7 @@ class SlotMemory(nn.Module):
 
     frames ``[B, K, V, H, W]`` past depth (uint8 codes as ``history_depth`` holds them, or float metres) + mask
     ``[B, K]`` -> slots ``[B, S, dim]``. Each past frame is encoded into one token (its depth views, a linear map of
-    the concatenated view tokens, plus a frame-age embedding); the slots cross-attend to the present frames plus
+    the concatenated view tokens, plus a frame-age embedding); the slots cross-attend to those past-frame tokens plus
     one learned "no memory" token, so a sample with no history still gets a finite memory.
     """
 
