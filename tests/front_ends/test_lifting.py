@@ -8,7 +8,7 @@ import pytest
 import torch
 
 from dynfly.data import schema
-from dynfly.front_ends.lifting import camera_rays, lift_depth, view_rotations
+from dynfly.front_ends.lifting import lift_depth, pixel_rays, view_rotations
 from dynfly.front_ends.spatialfly import SpatialFlyFrontEnd
 
 
@@ -46,10 +46,10 @@ def test_lift_pixel_centres_by_hand():
 
 
 def test_edge_rays_span_the_fov():
-    rays = camera_rays(1, 1000, 90.0)
+    rays = pixel_rays(1, 1000, 90.0)
     assert math.isclose(float(rays[0, -1, 1]), 1.0, abs_tol=2e-3)  # the image edge is at 45 degrees
     with pytest.raises(ValueError, match="depth_kind"):
-        camera_rays(2, 2, kind="disparity")
+        pixel_rays(2, 2, kind="disparity")
 
 
 def test_gate_starts_near_zero(batch):

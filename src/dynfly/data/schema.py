@@ -10,6 +10,15 @@ from __future__ import annotations
 
 #: camera order of every multi-view tensor (FOV 90 each).
 VIEWS: tuple[str, ...] = ("front", "rear", "left", "right", "down")
+#: each view's camera axes in the body frame, rows (optical axis, image right, image down): the one statement of
+#: how the cameras are mounted, for the renderer that draws the views and the front-ends that lift them to 3-D
+VIEW_AXES: dict[str, tuple[tuple[float, float, float], ...]] = {
+    "front": ((1, 0, 0), (0, 1, 0), (0, 0, 1)),
+    "rear": ((-1, 0, 0), (0, -1, 0), (0, 0, 1)),
+    "left": ((0, -1, 0), (1, 0, 0), (0, 0, 1)),
+    "right": ((0, 1, 0), (-1, 0, 0), (0, 0, 1)),
+    "down": ((0, 0, 1), (0, 1, 0), (-1, 0, 0)),  # image top = forward
+}
 
 # --- expert (supervision) ---------------------------------------------------------------------------------
 WAYPOINTS = "waypoints"  # float32 [B, T, 3]  expert's next T waypoints (1 m apart), body frame

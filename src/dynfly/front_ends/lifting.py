@@ -1,8 +1,9 @@
 """Depth views -> body-frame 3-D points (pinhole cameras of FOV 90, fixed mounting rotations).
 
 Camera frame of every view: x along the optical axis, y to the image right (columns), z to the image bottom
-(rows). Body frame: x forward, y right, z down. Mounting rotations (camera -> body): front = identity,
-rear = yaw 180, left = yaw -90, right = yaw +90, down = pitch -90 (optical axis along +z body, image top forward).
+(rows). Body frame: x forward, y right, z down. Mounting rotations (camera -> body, from
+:data:`~dynfly.data.schema.VIEW_AXES`): front = identity, rear = yaw 180, left = yaw -90, right = yaw +90,
+down = pitch -90 (optical axis along +z body, image top forward).
 """
 
 from __future__ import annotations
@@ -18,31 +19,14 @@ from dynfly.errors import ConfigError
 DEPTH_KINDS: tuple[str, ...] = ("planar", "perspective")
 
 
-def _yaw(deg: float) -> list[list[float]]:
-    c, s = math.cos(math.radians(deg)), math.sin(math.radians(deg))
-    return [[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]
-
-
-def _pitch(deg: float) -> list[list[float]]:
-    c, s = math.cos(math.radians(deg)), math.sin(math.radians(deg))
-    return [[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]]
-
-
-_MOUNTS = {
-    "front": _yaw(0.0),
-    "rear": _yaw(180.0),
-    "left": _yaw(-90.0),
-    "right": _yaw(90.0),
-    "down": _pitch(-90.0),
-}
-
-
 def view_rotations(views: tuple[str, ...] = schema.VIEWS) -> Tensor:
-    """``[V, 3, 3]`` float32 rotations camera -> body of the named views (rounded to exact 0 / +-1 entries)."""
-    return torch.tensor([_MOUNTS[v] for v in views], dtype=torch.float32).round(decimals=6)
+    """``[V, 3, 3]`` float32 rotations camera -> body of the named views: columns the cameras' axes
+    (:data:`~dynfly.data.schema.VIEW_AXES`, whose rows they are)."""
+    axes = torch.tensor([schema.VIEW_AXES[v] for v in views], dtype=torch.float32)
+    return axes.transpose(1, 2).contiguous()
 
 
-def camera_rays(height: int, width: int, fov_deg: float = 90.0, kind: str = "planar") -> Tensor:
+def pixel_rays(height: int, width: int, fov_deg: float = 90.0, kind: str = "planar") -> Tensor:
     """``[H, W, 3]`` camera-frame ray of each pixel centre, scaled so that ``point = depth * ray``.
 
     ``planar``: depth is the distance along the optical axis (ray x = 1); ``perspective``: depth is the distance
@@ -63,7 +47,7 @@ def camera_rays(height: int, width: int, fov_deg: float = 90.0, kind: str = "pla
 def lift_depth(depth: Tensor, rotations: Tensor, kind: str = "planar", fov_deg: float = 90.0) -> Tensor:
     """Depth ``[B, V, H, W]`` metres -> body-frame points ``[B, V, H, W, 3]`` (``rotations`` ``[V', 3, 3]``, V <= V')."""
     v, h, w = depth.shape[-3:]
-    rays = camera_rays(h, w, fov_deg, kind).to(depth)  # [H, W, 3]
+    rays = pixel_rays(h, w, fov_deg, kind).to(depth)  # [H, W, 3]
     cam = depth.unsqueeze(-1) * rays  # [B, V, H, W, 3]
     rot = rotations[:v].to(depth)  # [V, 3, 3]
     return torch.einsum("vij,bvhwj->bvhwi", rot, cam)

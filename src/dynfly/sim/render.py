@@ -54,19 +54,10 @@ _CULL_SLACK = 0.02  # metres added to bounding spheres before culling, far above
 MIN_POSES_PER_THREAD = 32
 _SQRT3 = 1.7321  # > sqrt(3): a ray whose planar depth is d has gone at most sqrt(3) d in a FOV-90 view
 
-#: camera axes (forward, right, down) in the body frame, in :data:`schema.VIEWS` order.
-VIEW_AXES: dict[str, tuple[tuple[float, float, float], ...]] = {
-    "front": ((1, 0, 0), (0, 1, 0), (0, 0, 1)),
-    "rear": ((-1, 0, 0), (0, -1, 0), (0, 0, 1)),
-    "left": ((0, -1, 0), (1, 0, 0), (0, 0, 1)),
-    "right": ((0, 1, 0), (-1, 0, 0), (0, 0, 1)),
-    "down": ((0, 0, 1), (0, 1, 0), (-1, 0, 0)),
-}
-
 
 def view_axes() -> torch.Tensor:
-    """``[V, 3, 3]``: rows forward, right, down of each view, body frame."""
-    return torch.tensor([VIEW_AXES[v] for v in schema.VIEWS], dtype=torch.float32)
+    """``[V, 3, 3]``: rows forward, right, down of each view (:data:`schema.VIEW_AXES`), body frame."""
+    return torch.tensor([schema.VIEW_AXES[v] for v in schema.VIEWS], dtype=torch.float32)
 
 
 def camera_rays(height: int, width: int | None = None) -> tuple[torch.Tensor, torch.Tensor]:
