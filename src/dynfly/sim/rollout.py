@@ -11,7 +11,8 @@ the renderer, the UAV and the detector run once per map and step.
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
 
 import numpy as np
 import torch
@@ -36,6 +37,19 @@ from dynfly.sim.uav import fly
 from dynfly.types import EpisodeLog, Policy
 
 PLOT_MARGIN = 15.0  # metres around an episode within which boxes are kept in its log (for plots)
+
+
+@dataclass(frozen=True)
+class FlightSettings:
+    """How every episode of a rollout is flown: at most ``max_steps`` policy steps, ``execute`` waypoints of each
+    plan of ``horizon`` flown before re-planning, stopped by the detector within ``stop_distance`` metres of the
+    target, the observations carrying ``history`` past frames."""
+
+    max_steps: int
+    execute: int
+    stop_distance: float
+    history: int
+    horizon: int
 
 
 class ClosedLoopWorld:
@@ -87,6 +101,7 @@ class ClosedLoopWorld:
             )
         for e in episodes:
             self._city(e)
+        flight = FlightSettings(max_steps, execute, stop_distance, history, horizon)
         logs: list[EpisodeLog] = []
         with progress_bar("closed loop", progress) as bar:  # counts the episodes that have ended
             task = bar.add_task(split, total=len(episodes))
@@ -94,42 +109,30 @@ class ClosedLoopWorld:
                 chunk = list(episodes[s : s + batch_size])
                 logs.extend(
                     self._rollout_chunk(
-                        policy,
-                        chunk,
-                        s,
-                        max_steps,
-                        execute,
-                        stop_distance,
-                        history,
-                        horizon,
-                        split,
-                        device,
-                        lambda ended: bar.advance(task, ended),
+                        policy, chunk, s, flight, split, device, lambda ended: bar.advance(task, ended)
                     )
                 )
         return logs
 
     def _rollout_chunk(
         self,
-        policy,
-        episodes,
-        offset,
-        max_steps,
-        execute,
-        stop_distance,
-        history,
-        horizon,
-        split,
-        device,
-        tick,
+        policy: Policy,
+        episodes: list[Episode],
+        offset: int,
+        flight: FlightSettings,
+        split: str,
+        device: str | torch.device | None,
+        tick: Callable[[int], object],
     ) -> list[EpisodeLog]:
-        """Flies one chunk of ``episodes`` in lockstep to their ends; ``tick(k)`` is told of every k that end."""
+        """Flies one chunk of ``episodes`` (numbered from ``offset`` in the rollout) in lockstep to their ends;
+        ``tick(k)`` is told of every k that end."""
         n = len(episodes)
+        horizon, execute = flight.horizon, flight.execute
         text = [instruction_features(e.instruction, self.instruction_length, self.vocab) for e in episodes]
-        state = ChunkState(episodes, text, history, self.renderer.resolution)
+        state = ChunkState(episodes, text, flight.history, self.renderer.resolution)
         flown, commanded = PerEpisode(n), PerEpisode(n)
         flown.add(np.arange(n), state.pos.copy())
-        for step in range(max_steps):
+        for step in range(flight.max_steps):
             rows = np.flatnonzero(state.reason == RUNNING)
             if len(rows) == 0:
                 break
@@ -144,7 +147,7 @@ class ClosedLoopWorld:
             commanded.add(np.repeat(rows, world_wp.shape[1]), world_wp.reshape(-1, 3))
             hit_now = self._fly(state, rows, groups, world_wp[:, : min(execute, out.shape[1])], flown)
             state.push_history(rows, pos, depth_u8)
-            seen = self._seen(state, rows, groups, stop_distance)
+            seen = self._seen(state, rows, groups, flight.stop_distance)
             state.end_step(rows, pos, hit_now, seen)
             tick(int((state.reason[rows] != RUNNING).sum()))
         tick(int((state.reason == RUNNING).sum()))  # those the step limit ends
