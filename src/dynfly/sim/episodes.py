@@ -103,6 +103,8 @@ def sample_episode(
         if leg is None:
             continue
         leg_start, leg_end, leg_alt = leg
+        # flown only by a planner without a cruise altitude of its own (the embedded world's has one), but drawn
+        # either way, so the rest of an episode's draws do not depend on that setting
         cruise = max(leg_alt + 5.0, rng.uniform(15.0, 60.0))
         start = np.array([start_xy[0], start_xy[1], -rng.uniform(1.5, 3.0)])
         start_yaw = rng.uniform(-math.pi, math.pi)
