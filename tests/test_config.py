@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+
 import pytest
 from hydra.utils import instantiate
 
@@ -61,6 +63,23 @@ def test_loggers_construct(logger: str, tmp_path, monkeypatch) -> None:
             "wandb": ["WandbLogger"],
             "none": [],
         }[logger]
+
+
+@pytest.mark.parametrize(("env", "mode"), [(None, "offline"), ("disabled", "disabled"), ("online", "online")])
+def test_wandb_runs_offline_unless_wandb_mode_says_otherwise(env, mode, tmp_path, monkeypatch) -> None:
+    """``offline: true`` made Lightning set WANDB_MODE=dryrun itself, so WANDB_MODE=disabled still wrote a run."""
+    from dynfly.train import instantiate_named
+
+    if env is None:
+        monkeypatch.delenv("WANDB_MODE", raising=False)
+    else:
+        monkeypatch.setenv("WANDB_MODE", env)
+    with composed(["logger=wandb"], output_dir=tmp_path) as cfg:
+        (logger,) = instantiate_named(cfg.logger)
+    assert logger._wandb_init["mode"] == mode and not logger._offline
+    if env == "disabled":
+        logger.log_metrics({"x": 1.0})
+        assert os.environ["WANDB_MODE"] == "disabled" and not (tmp_path / "wandb").exists()
 
 
 def test_embedded_data_builds(tmp_path) -> None:

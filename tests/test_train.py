@@ -41,6 +41,13 @@ def test_base_dyn_fast_run_writes_metrics_checkpoint_and_plots(base_run) -> None
     assert (out / "csv" / "metrics.csv").is_file()
 
 
+def test_training_without_a_logger_runs(tmp_path) -> None:
+    """``logger=none`` stopped at the Trainer's start: the default callbacks' learning-rate monitor needs a logger."""
+    metrics = _train(tmp_path, "logger=none", "closed_loop=false")
+    assert metrics["trained"] is True and metrics["open_loop"]["ADE"] > 0
+    assert not (tmp_path / "csv").exists()
+
+
 def test_resume_continues_the_step_count(base_run, tmp_path) -> None:
     out, first = base_run
     last = out / "checkpoints" / "last.ckpt"

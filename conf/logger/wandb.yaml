@@ -1,9 +1,9 @@
-# Offline unless WANDB_MODE says otherwise (WANDB_MODE=disabled writes nothing).
+# Offline unless WANDB_MODE says otherwise (online; disabled writes nothing), as wandb itself reads it.
 wandb:
   _target_: lightning.pytorch.loggers.WandbLogger
   project: dynfly
   name: ${task_name}
   save_dir: ${paths.output_dir}
-  offline: ${oc.env:DYNFLY_WANDB_OFFLINE,true}
+  mode: ${oc.env:WANDB_MODE,offline}
   log_model: false
   tags: []

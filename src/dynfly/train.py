@@ -65,7 +65,7 @@ def train(cfg: DictConfig) -> dict[str, Any]:
     fitted = cfg.policy == "model" and module.head.trainable
     check_what_is_trained(cfg, module, fitted)
     loggers = instantiate_named(cfg.get("logger"))
-    callbacks = instantiate_named(cfg.get("callbacks"))
+    callbacks = callbacks_for(loggers, instantiate_named(cfg.get("callbacks")))
     trainer: pl.Trainer = build_trainer(cfg, logger=loggers or False, callbacks=callbacks)
 
     checkpoint = _fit(trainer, module, datamodule, cfg.get("ckpt_path")) if fitted else None
@@ -111,6 +111,19 @@ def train(cfg: DictConfig) -> dict[str, Any]:
         log.info("metrics written to %s", out / "metrics.json")
     _finish_wandb(loggers)
     return metrics
+
+
+def callbacks_for(loggers: list[Any], callbacks: list[Any]) -> list[Any]:
+    """``callbacks`` without those that need a logger when there is none (``logger=none``): Lightning refuses
+    to start with a ``LearningRateMonitor`` and nothing to write its values to."""
+    from lightning.pytorch.callbacks import LearningRateMonitor
+
+    if loggers:
+        return callbacks
+    kept = [c for c in callbacks if not isinstance(c, LearningRateMonitor)]
+    if len(kept) < len(callbacks):
+        log.info("no logger: the learning-rate monitor is off")
+    return kept
 
 
 def check_run_settings(cfg: DictConfig) -> torch.device | None:
