@@ -204,6 +204,21 @@ def test_rerun_without_a_config_dir_option_uses_the_apps_own_folder(
     }
 
 
+def test_an_evaluation_sweeps_rerun_runs_evaluate(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """Hydra names the job after its entry point; the rerun of an evaluation sweep ran dynfly.train on eval.yaml."""
+    sweep = write_sweep(tmp_path)
+    multirun = OmegaConf.load(sweep / "multirun.yaml")
+    multirun.hydra.job.name, multirun.hydra.job.config_name = "evaluate", "eval"
+    OmegaConf.save(multirun, sweep / "multirun.yaml")
+    assert main([str(sweep), "--rerun-missing", "--no-figure"]) == 0
+    commands = [shlex.split(line) for line in capsys.readouterr().out.strip().splitlines()]
+    assert commands and all(c[:3] == ["python", "-m", "dynfly.evaluate"] and "eval" in c for c in commands)
+    assert main([str(sweep), "--rerun-missing", "--no-figure", "--entry", "my_pkg.evaluate"]) == 0
+    assert all(
+        line.startswith("python -m my_pkg.evaluate ") for line in capsys.readouterr().out.split("\n") if line
+    )
+
+
 def test_rerun_into_the_sweep_completes_it(tmp_path: Path) -> None:
     sweep = write_sweep(tmp_path)
     # what the rerun writes: the missing job, finished, in a nested sweep folder

@@ -40,7 +40,10 @@ def _parser() -> argparse.ArgumentParser:
         "--run", action="store_true", help="with --rerun-missing: run them, then aggregate again"
     )
     parser.add_argument(
-        "--entry", default="dynfly.train", help="module the rerun commands run (python -m ENTRY)"
+        "--entry",
+        default=None,
+        help="module the rerun commands run (python -m ENTRY; default: the sweep's own, dynfly.train or "
+        "dynfly.evaluate, by its Hydra job name)",
     )
     return parser
 

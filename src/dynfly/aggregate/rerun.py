@@ -12,21 +12,24 @@ from omegaconf import DictConfig, OmegaConf
 from dynfly.aggregate.overrides import SEED_KEY, Overrides, split_override, without_seed
 from hydra_plugins.dynfly_searchpath.config_source import SCHEME as DYNFLY_FILE_SCHEME
 
+#: the entry points a sweep is run with, by Hydra's job name
+ENTRY_POINTS = ("train", "evaluate")
 #: the schemes of a config folder on disk: Hydra's own, and the one dynfly's apps read their folders through
 FILE_SCHEMAS = ("file", DYNFLY_FILE_SCHEME)
 
 
 def rerun_commands(
-    sweep_dir: Path, multirun: DictConfig, incomplete: Sequence[Overrides], entry: str = "dynfly.train"
+    sweep_dir: Path, multirun: DictConfig, incomplete: Sequence[Overrides], entry: str | None = None
 ) -> list[list[str]]:
     """Commands that run exactly the ``incomplete`` jobs into ``SWEEP_DIR/rerun-<time>-<i>`` (one command per group
-    of non-seed overrides, its seeds joined as one sweep; one command in all when the set is a full product)."""
+    of non-seed overrides, its seeds joined as one sweep; one command in all when the set is a full product),
+    with ``python -m ENTRY`` (default: :func:`sweep_entry`)."""
     if not incomplete:
         return []
     job = multirun.hydra.job
     config_dir = _primary_config_dir(multirun)
     stamp = datetime.now().strftime("%Y-%m-%d_%H-%M-%S-%f")
-    base = ["python", "-m", entry]
+    base = ["python", "-m", entry or sweep_entry(multirun)]
     if config_dir:
         base += ["-cd", config_dir]
     base += ["-cn", str(job.config_name), "--multirun"]
@@ -46,6 +49,13 @@ def rerun_commands(
         [*base, f"hydra.sweep.dir={sweep_dir / f'rerun-{stamp}-{i}'}", *combo]
         for i, combo in enumerate(_as_products(incomplete))
     ]
+
+
+def sweep_entry(multirun: DictConfig) -> str:
+    """The entry point that ran the sweep, from Hydra's job name (``dynfly.evaluate`` for an evaluation sweep),
+    ``dynfly.train`` when it names neither."""
+    name = str(OmegaConf.select(multirun, "hydra.job.name", default="train"))
+    return f"dynfly.{name}" if name in ENTRY_POINTS else "dynfly.train"
 
 
 def _as_products(jobs: Sequence[Overrides]) -> list[Overrides]:

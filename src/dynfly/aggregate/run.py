@@ -80,7 +80,7 @@ def aggregate(
     out_dir: str | Path | None = None,
     *,
     figure: bool = True,
-    entry: str = "dynfly.train",
+    entry: str | None = None,
 ) -> Aggregate:
     """Read every job of ``sweep_dir``, write the tables (and figure) to ``out_dir`` (default SWEEP_DIR/tables)."""
     sweep_dir = Path(sweep_dir).resolve()
