@@ -243,6 +243,14 @@ def test_an_unknown_eval_key_and_an_execute_past_the_horizon_are_named(tmp_path:
             ["data=openuav"],
             r"^data\.source\.root is required \(it is \?\?\? in the config\): set data\.source\.root=",
         ),
+        (  # was silently ignored: only a head with the fast path reads inference.* from its yaml
+            ["head=mlp", "inference.dtype=bfloat16"],
+            r"^inference\.dtype='bfloat16': the MLPHead has no inference_dtype",
+        ),
+        (
+            ["head=bspline", "inference.cuda_graph=true"],
+            r"^inference\.cuda_graph=True: the BSplineHead has no",
+        ),
     ],
 )
 def test_train_names_these_before_it_fits(overrides: list[str], message: str, tmp_path: Path) -> None:
@@ -255,6 +263,18 @@ def test_train_names_these_before_it_fits(overrides: list[str], message: str, tm
         pytest.raises(ConfigError, match=message),
     ):
         train(cfg)
+
+
+def test_the_shipped_inference_settings_pass_for_every_head(tmp_path: Path) -> None:
+    from dynfly.heads.inference import check_fast_paths_asked
+
+    for head in ("mlp", "bspline", "spline_dit", "fixed", "random"):
+        with composed([f"head={head}", "debug=fast"], output_dir=tmp_path) as cfg:
+            check_fast_paths_asked(build_module(cfg).head, cfg.inference)
+    with composed(["head=spline_dit", "debug=fast", "inference.dtype=bfloat16"], output_dir=tmp_path) as cfg:
+        module = build_module(cfg)
+        check_fast_paths_asked(module.head, cfg.inference)
+    assert module.head.inference_dtype == "bfloat16"
 
 
 def test_sampler_steps_for_a_head_without_a_sampler_are_warned_about(tmp_path: Path) -> None:

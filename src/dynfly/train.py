@@ -52,6 +52,7 @@ def train(cfg: DictConfig) -> dict[str, Any]:
 
     from dynfly.build import build_datamodule, build_module, build_trainer
     from dynfly.closed_loop import closed_loop_policy, run_closed_loop
+    from dynfly.heads.inference import check_fast_paths_asked
     from dynfly.open_loop_test import open_loop_test_without_world
     from dynfly.run_info import git_revision, hydra_choices, write_metrics
 
@@ -62,6 +63,7 @@ def train(cfg: DictConfig) -> dict[str, Any]:
     # the data first: the module's initial weights are drawn after it (the seed's meaning)
     datamodule = build_datamodule(cfg)
     module = build_module(cfg)
+    check_fast_paths_asked(module.head, cfg.get("inference"))
     fitted = cfg.policy == "model" and module.head.trainable
     check_what_is_trained(cfg, module, fitted)
     loggers = instantiate_named(cfg.get("logger"))
