@@ -54,10 +54,10 @@ def test_every_option_composes(group: str, tmp_path) -> None:
 @pytest.mark.parametrize("logger", ["csv", "wandb", "none"])
 def test_loggers_construct(logger: str, tmp_path, monkeypatch) -> None:
     monkeypatch.setenv("WANDB_MODE", "disabled")
-    from dynfly.train import instantiate_named
+    from dynfly.build import build_named
 
     with composed([f"logger={logger}"], output_dir=tmp_path) as cfg:
-        built = instantiate_named(cfg.logger)
+        built = build_named(cfg.logger, "logger")
         assert [type(b).__name__ for b in built] == {
             "csv": ["CSVLogger"],
             "wandb": ["WandbLogger"],
@@ -65,17 +65,28 @@ def test_loggers_construct(logger: str, tmp_path, monkeypatch) -> None:
         }[logger]
 
 
+def test_a_logger_or_callback_that_cannot_be_built_is_named(tmp_path) -> None:
+    """logger=tensorboard without the package was Hydra's multi-line instantiate error."""
+    from omegaconf import OmegaConf
+
+    from dynfly.build import build_named
+
+    group = OmegaConf.create({"off": None, "bad": {"_target_": "builtins.int", "x": "abc"}})
+    with pytest.raises(ConfigError, match=r"^callbacks\.bad: cannot build 'builtins\.int': .*'x'"):
+        build_named(group, "callbacks")
+
+
 @pytest.mark.parametrize(("env", "mode"), [(None, "offline"), ("disabled", "disabled"), ("online", "online")])
 def test_wandb_runs_offline_unless_wandb_mode_says_otherwise(env, mode, tmp_path, monkeypatch) -> None:
     """``offline: true`` made Lightning set WANDB_MODE=dryrun itself, so WANDB_MODE=disabled still wrote a run."""
-    from dynfly.train import instantiate_named
+    from dynfly.build import build_named
 
     if env is None:
         monkeypatch.delenv("WANDB_MODE", raising=False)
     else:
         monkeypatch.setenv("WANDB_MODE", env)
     with composed(["logger=wandb"], output_dir=tmp_path) as cfg:
-        (logger,) = instantiate_named(cfg.logger)
+        (logger,) = build_named(cfg.logger, "logger")
     assert logger._wandb_init["mode"] == mode and not logger._offline
     if env == "disabled":
         logger.log_metrics({"x": 1.0})

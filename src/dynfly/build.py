@@ -141,6 +141,19 @@ def build_trainer(cfg: DictConfig, **kwargs: Any):
     return _instantiate(cfg.trainer, "trainer", **kwargs)
 
 
+def build_named(group: DictConfig | None, name: str) -> list[Any]:
+    """The items of a config group of named items (``logger``, ``callbacks``), in order; ``null`` entries (and
+    entries without a ``_target_``) are switched off, and one that cannot be built is a :class:`ConfigError`
+    naming ``<name>.<key>``."""
+    if not group:
+        return []
+    return [
+        _instantiate(node, f"{name}.{key}")
+        for key, node in group.items()
+        if node is not None and "_target_" in node
+    ]
+
+
 def build_module(cfg: DictConfig):
     """The :class:`~dynfly.module.MotionModule` of a config, with the resolved config stored for checkpoints."""
     from dynfly.module import MotionModule

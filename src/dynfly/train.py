@@ -29,15 +29,6 @@ POLICIES = ("model", "expert")
 warnings.filterwarnings("ignore", message=".*LeafSpec.*", category=FutureWarning)
 
 
-def instantiate_named(group: DictConfig | None) -> list[Any]:
-    """Instantiate a dict of named items (loggers, callbacks); ``null`` entries are switched off."""
-    from hydra.utils import instantiate
-
-    if not group:
-        return []
-    return [instantiate(node) for node in group.values() if node is not None and "_target_" in node]
-
-
 def output_dir(cfg: DictConfig) -> Path:
     from hydra.core.hydra_config import HydraConfig
 
@@ -50,7 +41,7 @@ def train(cfg: DictConfig) -> dict[str, Any]:
     """Fit (unless the head has nothing to learn or the policy is the expert), validate, test closed loop."""
     import lightning.pytorch as pl
 
-    from dynfly.build import build_datamodule, build_module, build_trainer
+    from dynfly.build import build_datamodule, build_module, build_named, build_trainer
     from dynfly.closed_loop import closed_loop_policy, run_closed_loop
     from dynfly.heads.inference import check_fast_paths_asked
     from dynfly.open_loop_test import open_loop_test_without_world
@@ -66,8 +57,8 @@ def train(cfg: DictConfig) -> dict[str, Any]:
     check_fast_paths_asked(module.head, cfg.get("inference"))
     fitted = cfg.policy == "model" and module.head.trainable
     check_what_is_trained(cfg, module, fitted)
-    loggers = instantiate_named(cfg.get("logger"))
-    callbacks = callbacks_for(loggers, instantiate_named(cfg.get("callbacks")))
+    loggers = build_named(cfg.get("logger"), "logger")
+    callbacks = callbacks_for(loggers, build_named(cfg.get("callbacks"), "callbacks"))
     trainer: pl.Trainer = build_trainer(cfg, logger=loggers or False, callbacks=callbacks)
 
     checkpoint = _fit(trainer, module, datamodule, cfg.get("ckpt_path")) if fitted else None
