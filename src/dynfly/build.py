@@ -25,7 +25,8 @@ def _instantiate(node: DictConfig, what: str, **kwargs: Any) -> Any:
     try:
         return instantiate(node, **kwargs)
     except InstantiationException as exc:
-        raise ConfigError(f"{what}: cannot build {target!r}: {exc.__cause__ or exc}") from exc
+        reason = " ".join(str(exc.__cause__ or exc).split())  # one line, as every dynfly error is
+        raise ConfigError(f"{what}: cannot build {target!r}: {reason}") from exc
     except MissingMandatoryValue as exc:
         key = exc.full_key or what
         raise ConfigError(f"{key} is required (it is ??? in the config): set {key}=...") from exc
