@@ -73,6 +73,31 @@ def _take_off_point(
     return None
 
 
+def _flyable_reference(
+    path: np.ndarray,
+    quats: np.ndarray,
+    city: City,
+    row: int,
+    path_length: tuple[float, float],
+    stop_distance: float,
+    drone_radius: float,
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """A planned path ``[N, 3]`` (world NED) and its quaternions ``[N, 4]`` cut where the detector first sees the
+    target box ``row`` within ``stop_distance`` (the expert stops there), or None: seen too early (before two
+    image frames) or never, a segment that touches a box within ``drone_radius``, or a length outside
+    ``path_length``."""
+    fires = np.flatnonzero(target_visible(path, quats, np.full(len(path), row), city.boxes, stop_distance))
+    if len(fires) == 0 or fires[0] < 2 * IMAGE_EVERY:
+        return None
+    path, quats = path[: fires[0] + 1], quats[: fires[0] + 1]
+    frac, _ = segment_collisions(path[:-1], path[1:], city.boxes, drone_radius)
+    if np.isfinite(frac).any():
+        return None
+    length = float(np.linalg.norm(np.diff(path, axis=0), axis=-1).sum())
+    lo, hi = path_length
+    return (path, quats) if lo <= length <= hi else None
+
+
 def sample_episode(
     city: City,
     planner: Planner,
@@ -111,19 +136,10 @@ def sample_episode(
         planned = planner.plan(start, leg_start, leg_end, leg_alt, cruise, start_yaw)
         if planned is None:
             continue
-        path, quats = planned
-        fires = np.flatnonzero(
-            target_visible(path, quats, np.full(len(path), row), city.boxes, stop_distance)
-        )
-        if len(fires) == 0 or fires[0] < 2 * IMAGE_EVERY:
+        reference = _flyable_reference(*planned, city, row, path_length, stop_distance, drone_radius)
+        if reference is None:
             continue
-        path, quats = path[: fires[0] + 1], quats[: fires[0] + 1]
-        frac, _ = segment_collisions(path[:-1], path[1:], city.boxes, drone_radius)
-        if np.isfinite(frac).any():
-            continue
-        length = float(np.linalg.norm(np.diff(path, axis=0), axis=-1).sum())
-        if not lo <= length <= hi:
-            continue
+        path, quats = reference
         cat = CATEGORIES[int(city.object_category[obj])]
         caption = cat.captions[int(rng.integers(len(cat.captions)))]
         return Episode(
