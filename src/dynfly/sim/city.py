@@ -117,6 +117,42 @@ def _object_box(category: int, centre_xy: np.ndarray, along_x: bool, rng: np.ran
     return np.array([*(centre_xy - half), -h, *(centre_xy + half), 0.0])
 
 
+Lanes = list[tuple[float, float]]
+
+
+def _place_objects(
+    wanted: list[int],
+    streets: dict[bool, tuple[Lanes, tuple[float, float]]],
+    open_blocks: list[list[float]],
+    rng: np.random.Generator,
+) -> tuple[list[np.ndarray], list[int]]:
+    """The boxes ``[6]`` and categories of the objects of ``wanted`` (catalog indices), each at the first of 50
+    random sites whose box keeps 2 m from those placed before; one with no such site is left out. Street objects
+    stand a quarter or three quarters across a lane of ``streets`` (along x: the lanes across y and the x
+    extent they run along, and the same along y), the others inside an ``open_blocks`` ``[x0, y0, x1, y1]``."""
+    objects: list[np.ndarray] = []
+    categories: list[int] = []
+    for cat in wanted:
+        for _ in range(50):
+            if CATEGORIES[cat].on_street:
+                along_x = bool(rng.random() < 0.5)
+                lanes, span = streets[along_x]
+                lo, hi = lanes[rng.integers(len(lanes))]
+                offset = (hi - lo) * rng.choice([0.25, 0.75]) + lo
+                pos = rng.uniform(*span)
+                centre = np.array([pos, offset]) if along_x else np.array([offset, pos])
+            else:
+                ob = open_blocks[rng.integers(len(open_blocks))]
+                centre = rng.uniform([ob[0] + 4, ob[1] + 4], [ob[2] - 4, ob[3] - 4])
+                along_x = bool(rng.random() < 0.5)
+            box = _object_box(cat, centre, along_x, rng)
+            if not _overlaps(box, objects, 2.0):
+                objects.append(box)
+                categories.append(cat)
+                break
+    return objects, categories
+
+
 def generate_city(
     name: str,
     size: float,
@@ -154,26 +190,8 @@ def generate_city(
     )
     wanted = [c for c in range(len(CATEGORIES)) for _ in range(MIN_OBJECTS_PER_CATEGORY)]
     wanted += rng.integers(0, len(CATEGORIES), size=max(0, total - len(wanted))).tolist()
-    objects: list[np.ndarray] = []
-    categories: list[int] = []
-    for cat in wanted:
-        for _ in range(50):
-            if CATEGORIES[cat].on_street:
-                along_x = bool(rng.random() < 0.5)
-                lanes, span = (street_y, span_x) if along_x else (street_x, span_y)
-                lo, hi = lanes[rng.integers(len(lanes))]
-                offset = (hi - lo) * rng.choice([0.25, 0.75]) + lo
-                pos = rng.uniform(*span)
-                centre = np.array([pos, offset]) if along_x else np.array([offset, pos])
-            else:
-                ob = open_blocks[rng.integers(len(open_blocks))]
-                centre = rng.uniform([ob[0] + 4, ob[1] + 4], [ob[2] - 4, ob[3] - 4])
-                along_x = bool(rng.random() < 0.5)
-            box = _object_box(cat, centre, along_x, rng)
-            if not _overlaps(box, objects, 2.0):
-                objects.append(box)
-                categories.append(cat)
-                break
+    streets = {True: (street_y, span_x), False: (street_x, span_y)}  # by along_x: the lanes and their extent
+    objects, categories = _place_objects(wanted, streets, open_blocks, rng)
     boxes = np.concatenate(
         [np.asarray(buildings, np.float64).reshape(-1, 6), np.asarray(objects).reshape(-1, 6)]
     )
