@@ -159,6 +159,30 @@ def test_a_bad_optimizer_setting_is_named_when_the_fit_builds_it(small_module) -
         small_module.configure_optimizers()
 
 
+@pytest.mark.parametrize(
+    ("override", "message"),
+    [
+        (
+            "optim._target_=torch.optim.AdamWW",
+            r"^optim: cannot build 'torch\.optim\.AdamWW': Error loading 'torch\.optim\.AdamWW'",
+        ),
+        (
+            "scheduler=cosine scheduler._target_=torch.optim.lr_scheduler.Nope",
+            r"^scheduler: cannot build 'torch\.optim\.lr_scheduler\.Nope': Error loading",
+        ),
+    ],
+)
+def test_an_optimizer_or_scheduler_that_cannot_be_found_is_named(
+    override: str, message: str, tmp_path: Path
+) -> None:
+    """These were Hydra's InstantiationException, not the one-line error of every other group."""
+    with (
+        composed(["debug=fast", *override.split()], output_dir=tmp_path) as cfg,
+        pytest.raises(ConfigError, match=message),
+    ):
+        build_module(cfg)
+
+
 def test_a_bad_trainer_setting_is_named(tmp_path: Path) -> None:
     with (
         composed(["debug=fast", "trainer.gradient_clip_algorithm=sideways"], output_dir=tmp_path) as cfg,

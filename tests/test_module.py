@@ -171,3 +171,15 @@ def test_a_module_without_an_optimizer_or_parameters_says_why_it_cannot_train() 
         MotionModule(PrecomputedFrontEnd(8), MLPHead(8, 7, hidden_dim=8)).configure_optimizers()
     with pytest.raises(ConfigError, match="nothing to train"):
         MotionModule(PrecomputedFrontEnd(8, freeze=True), FixedHead(8, 7)).configure_optimizers()
+
+
+def test_plan_builds_no_graph_and_names_zero_steps(module_and_batch) -> None:
+    """``steps=0`` fell back to the default steps (``steps or eval_steps``); the plan carried an autograd graph."""
+    from dynfly.errors import ConfigError
+
+    module, batch = module_and_batch
+    noise = torch.randn(batch[schema.TARGET].shape[0], module.head.n_ctrl, 3)
+    plan = module.plan(batch, steps=2, noise=noise)
+    assert plan.shape == batch[schema.WAYPOINTS].shape and not plan.requires_grad
+    with pytest.raises(ConfigError, match=r"steps=0"):
+        module.plan(batch, steps=0, noise=noise)

@@ -162,10 +162,10 @@ def build_module(cfg: DictConfig):
     check_config(cfg)
     front_end = build_front_end(cfg)
     head = build_head(cfg)
-    optimizer = instantiate(cfg.optim)
+    optimizer = _instantiate(cfg.optim, "optim")
     scheduler_cfg = OmegaConf.to_container(cfg.scheduler, resolve=True) if cfg.get("scheduler") else {}
     interval = scheduler_cfg.pop("interval", "step") if scheduler_cfg else "step"
-    scheduler = instantiate(scheduler_cfg) if scheduler_cfg else None
+    scheduler = _instantiate(OmegaConf.create(scheduler_cfg), "scheduler") if scheduler_cfg else None
     return MotionModule(
         front_end=front_end,
         head=head,

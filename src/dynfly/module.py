@@ -56,10 +56,12 @@ class MotionModule(pl.LightningModule):
     def intent(self, batch: dict[str, Tensor]) -> Intent:
         return self.front_end(batch)
 
+    @torch.no_grad()
     def plan(self, batch: dict[str, Tensor], steps: int | None = None, noise: Tensor | None = None) -> Tensor:
-        """Waypoints ``[B, T, 3]`` (body frame) for an observation batch: front-end, then the head's sampler."""
+        """Waypoints ``[B, T, 3]`` (body frame) for an observation batch: front-end, then the head's sampler
+        (``steps``, default ``eval_steps``, else the head's own), with no autograd graph."""
         intent = self.front_end(batch)
-        return self.head.generate(intent, steps=steps or self.eval_steps, noise=noise)
+        return self.head.generate(intent, steps=self.eval_steps if steps is None else steps, noise=noise)
 
     # ------------------------------------------------------------------------------------------------ training
     def _check_batch(self, batch: dict[str, Tensor], during: str | None = None) -> None:
