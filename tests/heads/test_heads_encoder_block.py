@@ -151,3 +151,18 @@ def test_packed_linear_equals_the_layer_with_gelu_and_residual(
         torch.testing.assert_close(
             packed.add(x, residual).float(), plain + residual.float(), atol=atol, rtol=0
         )
+
+
+@pytest.mark.parametrize(("in_dim", "out_dim", "transposed"), [(16, 24, True), (512, 512, False)])
+def test_packed_linear_of_a_layer_without_bias(in_dim: int, out_dim: int, transposed: bool) -> None:
+    """The small layers' addmm read the bias before the first product made the zero one (a TypeError)."""
+    from dynfly.heads.layers import PackedLinear
+
+    torch.manual_seed(0)
+    layer = torch.nn.Linear(in_dim, out_dim, bias=False)
+    packed = PackedLinear(layer, rows_hint=4)
+    assert packed.transposed is transposed
+    x, residual = torch.randn(4, in_dim), torch.randn(4, out_dim)
+    with torch.no_grad():
+        torch.testing.assert_close(packed(x), layer(x), atol=1e-5, rtol=0)
+        torch.testing.assert_close(packed.add(x, residual), layer(x) + residual, atol=1e-5, rtol=0)

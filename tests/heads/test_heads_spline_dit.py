@@ -206,6 +206,24 @@ def test_generation_is_deterministic_given_noise_and_random_without() -> None:
     assert not torch.allclose(head.generate(intent), head.generate(intent))
 
 
+def test_generation_in_train_mode_samples_with_dropout_off_on_every_path(monkeypatch) -> None:
+    """The packed CPU copy is always in eval mode; the head's own network (CUDA fp32, torch.compile, no oneDNN, and
+    the reference sampler) sampled in the module's mode, so with dropout a train-mode call differed call to call."""
+    import dynfly.heads.spline_dit as spline_dit_module
+
+    head = _randomised(SplineDiTHead(CONTEXT_DIM, HORIZON, **{**TINY, "dropout": 0.5}))
+    intent, noise = _intent(), _noise()
+    expected = head.generate_eager(intent, noise=noise)  # eval mode
+    head.train()
+    monkeypatch.setattr(
+        spline_dit_module, "onednn_linear_available", lambda: False
+    )  # sample on head.net itself
+    assert head.inference_net() is head.net
+    for sampler in (head.generate, head.generate_eager):
+        torch.testing.assert_close(sampler(intent, noise=noise), expected, atol=FAST_ATOL, rtol=0)
+    assert head.training and head.net.training  # its own mode after
+
+
 @pytest.mark.parametrize("n_ctrl", [2, 4, 8, 12])
 def test_control_point_counts_construct_and_generate(n_ctrl: int, tiny_batch) -> None:
     intent, expert = tiny_batch

@@ -92,6 +92,18 @@ def test_pinv_pseudo_labels_match_numpy(n_ctrl: int, horizon: int) -> None:
     np.testing.assert_allclose(bspline.apply_fit(waypoints, fit).numpy(), expected, atol=1e-10)
 
 
+def test_a_float32_fit_applies_to_float64_waypoints_in_float64() -> None:
+    """As decode takes its basis to the control points' dtype (it was torch's dtype error)."""
+    phi = bspline.basis_matrix(8, "auto", 7, dtype=torch.float64)
+    waypoints = torch.randn(3, 7, 3, dtype=torch.float64, generator=torch.Generator().manual_seed(2))
+    fit = bspline.fitting_matrix(phi, "pinv")
+    labels = bspline.apply_fit(waypoints, fit.float())
+    assert labels.dtype == torch.float64
+    torch.testing.assert_close(labels, bspline.apply_fit(waypoints, fit.float().double()), rtol=0, atol=0)
+    with pytest.raises(ValueError, match=r"^apply_fit: waypoints have T=7 steps, the basis expects 5"):
+        bspline.apply_fit(waypoints, torch.zeros(8, 5))
+
+
 def test_pinv_labels_have_minimum_norm_when_underdetermined() -> None:
     phi = bspline.basis_matrix(8, 3, 7, dtype=torch.float64)
     null = torch.linalg.svd(phi).Vh[-1]  # the one-dimensional null space (rank 7)

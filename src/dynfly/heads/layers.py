@@ -113,8 +113,11 @@ class PackedLinear:
         if weight.device.type != "cpu":
             raise ValueError(f"PackedLinear: oneDNN packing is for CPU weights, got {weight.device}")
         self.in_features, self.out_features = linear.in_features, linear.out_features
-        self.bias = None if linear.bias is None else linear.bias.detach()
         self.transposed = weight.dtype == torch.float32 and weight.numel() <= SMALL_LAYER_WEIGHTS
+        if linear.bias is not None:
+            self.bias: Tensor | None = linear.bias.detach()
+        else:  # addmm needs a bias to add; oneDNN takes none
+            self.bias = torch.zeros(self.out_features, dtype=weight.dtype) if self.transposed else None
         self.rows_hint = max(1, rows_hint)
         self._source: Tensor | None = weight
         self._weight: Tensor | None = None
@@ -126,8 +129,6 @@ class PackedLinear:
             weight, self._source = self._source, None
             if self.transposed:
                 self._weight = weight.t().contiguous()
-                if self.bias is None:
-                    self.bias = torch.zeros(self.out_features, dtype=weight.dtype)
             else:
                 self._weight = torch.ops.mkldnn._reorder_linear_weight(weight, self.rows_hint)
         return self._weight

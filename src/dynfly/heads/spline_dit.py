@@ -25,7 +25,8 @@ from __future__ import annotations
 import copy
 import logging
 from collections import OrderedDict
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 
 import torch
 import torch.nn.functional as F
@@ -142,10 +143,11 @@ class SplineDiTHead(TrajectoryHead):
         flow.check_solver(self.solver, steps)
         context, target = head_inputs(intent, self.context_dim)
         noise = self._initial_noise(context, noise)
-        if self.cuda_graph and noise.is_cuda:
-            ctrl = self._graphed(context, target, noise, steps)(context, target, noise)
-        else:
-            ctrl = self.sample_control_points(context, target, noise, steps)
+        with _evaluating(self.net):
+            if self.cuda_graph and noise.is_cuda:
+                ctrl = self._graphed(context, target, noise, steps)(context, target, noise)
+            else:
+                ctrl = self.sample_control_points(context, target, noise, steps)
         return bspline.decode(ctrl, self.basis)
 
     @torch.no_grad()
@@ -156,7 +158,8 @@ class SplineDiTHead(TrajectoryHead):
         steps = self.steps if steps is None else steps
         context, target = head_inputs(intent, self.context_dim)
         noise = self._initial_noise(context, noise)
-        ctrl = flow.sample(lambda x, tau: self.net(x, tau, context, target), noise, steps, self.solver)
+        with _evaluating(self.net):
+            ctrl = flow.sample(lambda x, tau: self.net(x, tau, context, target), noise, steps, self.solver)
         return bspline.decode(ctrl, self.basis)
 
     def sample_control_points(self, context: Tensor, target: Tensor, noise: Tensor, steps: int) -> Tensor:
@@ -332,3 +335,17 @@ def _building_a_program() -> bool:
 def _weights_key(module: nn.Module) -> tuple:
     """Identity and version of every parameter: changes on in-place updates (optimiser steps, loading) and moves."""
     return tuple((p.data_ptr(), p._version) for p in module.parameters())
+
+
+@contextmanager
+def _evaluating(net: nn.Module) -> Iterator[None]:
+    """``net`` in eval mode for the block (dropout off: sampling is deterministic given the noise, on every path,
+    as the packed CPU copy always is), its own mode after; nothing to switch when it is in eval mode already."""
+    if not net.training:
+        yield
+        return
+    net.eval()
+    try:
+        yield
+    finally:
+        net.train()

@@ -146,14 +146,15 @@ def fit_control_points(
 
 @float32_under_autocast
 def apply_fit(waypoints: Tensor, fit: Tensor) -> Tensor:
-    """``fit`` ``[n_ctrl, T]`` applied to waypoints ``[B, T, 3]`` -> control points ``[B, n_ctrl, 3]``.
+    """``fit`` ``[n_ctrl, T]`` applied to waypoints ``[B, T, 3]`` -> control points ``[B, n_ctrl, 3]`` in the
+    waypoints' dtype (as :func:`decode` takes its basis to the control points').
 
     Under autocast: computed in (at least) float32 with autocast disabled (:mod:`dynfly.motion.precision`)."""
     if waypoints.shape[-2] != fit.shape[1]:
         raise ValueError(
-            f"fit_control_points: waypoints have T={waypoints.shape[-2]} steps, the basis expects {fit.shape[1]}"
+            f"apply_fit: waypoints have T={waypoints.shape[-2]} steps, the basis expects {fit.shape[1]}"
         )
-    return torch.matmul(fit, waypoints)
+    return torch.matmul(fit.to(waypoints.dtype), waypoints)
 
 
 @float32_under_autocast
