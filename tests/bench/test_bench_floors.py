@@ -115,3 +115,20 @@ def test_roofline_floor_is_the_larger_term():
 
 def test_bf16_support_follows_the_cpu_flags():
     assert cpu_bf16_native() == bool(cpu_flags() & {"avx512_bf16", "amx_bf16", "bf16"})
+
+
+def test_the_sampling_floor_counts_the_packed_small_layers_weights():
+    """A small float32 layer multiplies with a transposed copy of its weight, which is no parameter: the floor
+    streamed 0.06 MB at hidden 64 where the blocks alone hold 0.16 MB per step."""
+    from dynfly.bench import sampling
+    from dynfly.bench.settings import BenchSettings
+
+    s = BenchSettings.smoke_run()
+    head = sampling.paper_head(s)
+    (_, info), _ = sampling._floor(head, s, 1)
+    net = head.inference_net()
+    assert all(block.is_packed for block in net.blocks)
+    transposed = [w for block in net.blocks for w in block.packed_weights() if w.dim() == 2]
+    assert transposed  # the case under test: hidden 64 packs every block layer as a transposed copy
+    block_bytes = sum(p.numel() * p.element_size() for p in net.blocks.parameters() if p.dim() == 2)
+    assert info["weight_mb_streamed"] * 1e6 >= s.sampler_steps * block_bytes

@@ -90,14 +90,16 @@ def _generate_fn(head, s: BenchSettings, batch: int, device="cpu"):
     return lambda: head.generate(intent, steps=s.sampler_steps, noise=noise)
 
 
-def _floor(head, s: BenchSettings, batch: int, dtype: str):
+def _floor(head, s: BenchSettings, batch: int):
     """The recorded products of one ``generate`` call and their roofline floor on this CPU."""
     fn = _generate_fn(head, s, batch)
-    fn()  # builds the inference caches (bf16 copy, time embeddings) outside the recording
-    params = list(head.inference_net().parameters())
+    fn()  # builds the inference caches (bf16 copy, time embeddings, packed layers) outside the recording
+    net = head.inference_net()
+    # the packed layers' weights are streamed too: a small float32 layer multiplies with a transposed copy
+    params = [*net.parameters(), *(w for block in net.blocks for w in block.packed_weights())]
     gemms = record_gemms(fn, params)
     weight_bytes = sum(g.weight_bytes for g in gemms)
-    per_sample_weights = sum(p.numel() * p.element_size() for p in params)
+    per_sample_weights = sum(p.numel() * p.element_size() for p in net.parameters())
     bandwidth = copy_bandwidth(max(per_sample_weights, 1 << 20), repeats=s.repeats)
     floor = gemm_floor(gemms, repeats=s.repeats)
     return roofline_floor(weight_bytes, bandwidth, floor), floor
@@ -110,7 +112,7 @@ def cpu_rows(head, s: BenchSettings, dtype: str) -> list[Row]:
     rows = []
     with torch.inference_mode(False):
         t1 = measure(_generate_fn(head, s, 1), repeats=s.repeats, warmup=s.warmup + 1)
-        (floor_s, floor_info), _ = _floor(head, s, 1, dtype)
+        (floor_s, floor_info), _ = _floor(head, s, 1)
         rows.append(
             latency_row(
                 SECTION,
@@ -126,7 +128,7 @@ def cpu_rows(head, s: BenchSettings, dtype: str) -> list[Row]:
         big = s.large_batch
         # a median of all the repeats: on a shared machine one slow sample among two would set the figure
         tb = measure(_generate_fn(head, s, big), repeats=s.repeats, warmup=s.warmup)
-        (_, big_info), gemm = _floor(head, s, big, dtype)
+        (_, big_info), gemm = _floor(head, s, big)
         rows.append(
             speedup_row(
                 SECTION,
