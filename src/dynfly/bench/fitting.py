@@ -14,32 +14,32 @@ from dynfly.bench.report import Row, skipped, speedup_row
 from dynfly.bench.settings import BenchSettings
 from dynfly.bench.timing import measure
 
+try:  # the peer; the section is reported as skipped without it
+    from scipy.interpolate import BSpline
+    from scipy.linalg import lstsq
+except ImportError:  # pragma: no cover - scipy comes with the dev extras
+    BSpline = lstsq = None
+
 SECTION = "4 pseudo-labels"
 TARGET = 100.0
 
 
-def scipy_fit(waypoints: np.ndarray, n_ctrl: int, degree: int) -> np.ndarray:
-    """Control points ``[n_ctrl, 3]`` of one trajectory ``[T, 3]``: the basis built and solved per trajectory."""
-    from scipy.interpolate import BSpline
-    from scipy.linalg import lstsq
-
-    from dynfly.motion.bspline import knot_vector
-
+def scipy_fit(waypoints: np.ndarray, knots: np.ndarray, degree: int) -> np.ndarray:
+    """Control points ``[n_ctrl, 3]`` of one trajectory ``[T, 3]``: its design matrix built and solved by scipy
+    (the knots, shared by every trajectory, are the caller's: no dynfly or import work inside the timed loop)."""
     horizon = waypoints.shape[0]
-    knots = knot_vector(n_ctrl, degree).numpy()
     u = np.arange(horizon) / (horizon - 1)
     phi = BSpline.design_matrix(u, knots, degree).toarray()
     return lstsq(phi, waypoints)[0]
 
 
 def run(s: BenchSettings) -> list[Row]:
-    from dynfly.motion.bspline import basis_matrix, fit_control_points, resolve_degree
+    from dynfly.motion.bspline import basis_matrix, fit_control_points, knot_vector, resolve_degree
 
-    try:
-        import scipy  # noqa: F401
-    except ImportError:
+    if BSpline is None:
         return [skipped(SECTION, "fit whole split vs scipy", "traj/s", "scipy is not installed", TARGET)]
     degree = resolve_degree("auto", s.n_ctrl)
+    knots = knot_vector(s.n_ctrl, degree).numpy().astype(np.float64)
     rng = np.random.default_rng(0)
     n = s.fit_trajectories
     steps = rng.normal(size=(n, s.horizon, 3)).astype(np.float32)
@@ -51,8 +51,8 @@ def run(s: BenchSettings) -> list[Row]:
     t_ours = measure(ours, repeats=s.repeats, warmup=1)
     k = min(s.fit_scipy_subset, n)
     subset = waypoints[:k].numpy().astype(np.float64)
-    t_peer = measure(lambda: [scipy_fit(y, s.n_ctrl, degree) for y in subset], repeats=s.repeats, warmup=1)
-    reference = np.stack([scipy_fit(y, s.n_ctrl, degree) for y in subset])
+    t_peer = measure(lambda: [scipy_fit(y, knots, degree) for y in subset], repeats=s.repeats, warmup=1)
+    reference = np.stack([scipy_fit(y, knots, degree) for y in subset])
     err = float(np.abs(ours()[:k].double().numpy() - reference).max())
     return [
         speedup_row(
