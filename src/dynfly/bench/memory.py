@@ -49,23 +49,19 @@ def _prepare(job: str, s: BenchSettings) -> Callable[[], object]:
     """Everything a job needs built up front; returns the measured call."""
     if job == "train_step":
         from dynfly.bench.config import compose_train
-        from dynfly.bench.training import _first_optimizer, materialise_batches
+        from dynfly.bench.training import PlainSteps, materialise_batches
         from dynfly.build import build_module
 
         cfg = compose_train(["trainer=cpu", *s.train_overrides])
         batch = materialise_batches(cfg, 1)[0]
-        module = build_module(cfg).train()
-        optimizer = _first_optimizer(module.configure_optimizers())
+        steps = PlainSteps.of_config(build_module(cfg).train(), cfg.trainer)
 
         def step() -> None:
             import warnings
 
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
-                loss = module.training_step(batch, 0)
-            optimizer.zero_grad(set_to_none=True)
-            loss.backward()
-            optimizer.step()
+                steps.step(batch, 0)
 
         return step
     if job in ("sample_batch1", "sample_large"):

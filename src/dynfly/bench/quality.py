@@ -39,7 +39,7 @@ def train_tiny(s: BenchSettings):
     """``(module, cfg, steps)``: the default config (smoke sizes in ``--smoke``) trained for
     ``quality_train_seconds``, and the optimizer steps that took."""
     from dynfly.bench.config import compose_train
-    from dynfly.bench.training import _first_optimizer
+    from dynfly.bench.training import PlainSteps
     from dynfly.build import build_datamodule, build_module
 
     cfg = compose_train(["trainer=cpu", *s.train_overrides])
@@ -47,17 +47,14 @@ def train_tiny(s: BenchSettings):
     module = build_module(cfg).train()
     datamodule = build_datamodule(cfg)
     datamodule.setup("fit")
-    optimizer = _first_optimizer(module.configure_optimizers())
+    plain = PlainSteps.of_config(module, cfg.trainer)
     deadline = time.perf_counter() + s.quality_train_seconds
     steps = 0
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         while time.perf_counter() < deadline:
             for batch in datamodule.train_dataloader():
-                loss = module.training_step(batch, steps)
-                optimizer.zero_grad(set_to_none=True)
-                loss.backward()
-                optimizer.step()
+                plain.step(batch, steps)
                 steps += 1
                 if time.perf_counter() >= deadline:
                     break

@@ -62,16 +62,42 @@ def _first_optimizer(configured: Any) -> torch.optim.Optimizer:
     raise TypeError(f"configure_optimizers returned {type(configured).__name__}; cannot find the optimizer")
 
 
+class PlainSteps:
+    """Optimizer steps of ``module`` outside Lightning, each as the Trainer takes one: ``training_step`` ->
+    zero_grad -> backward -> (clip) -> step, on the optimizer of ``configure_optimizers``; the clipping is the
+    Trainer's ``gradient_clip_algorithm`` (``norm`` or ``value``) at ``clip`` (None: none). The caller silences
+    the warnings of ``self.log`` without a Trainer (around its loop, not per step)."""
+
+    def __init__(self, module, clip: float | None = None, algorithm: str = "norm") -> None:
+        if algorithm not in ("norm", "value"):
+            raise ConfigError(f"trainer.gradient_clip_algorithm must be 'norm' or 'value', got {algorithm!r}")
+        self.module, self.clip = module, clip
+        self.clip_grads = (
+            torch.nn.utils.clip_grad_norm_ if algorithm == "norm" else torch.nn.utils.clip_grad_value_
+        )
+        self.optimizer = _first_optimizer(module.configure_optimizers())
+        self.params = [p for g in self.optimizer.param_groups for p in g["params"]]
+
+    @classmethod
+    def of_config(cls, module, trainer_cfg: Any) -> PlainSteps:
+        """The steps ``cfg.trainer`` would take (its ``gradient_clip_val`` / ``gradient_clip_algorithm``)."""
+        algorithm = str(trainer_cfg.get("gradient_clip_algorithm") or "norm")
+        return cls(module, trainer_cfg.get("gradient_clip_val"), algorithm)
+
+    def step(self, batch: dict, index: int) -> None:
+        loss = self.module.training_step(batch, index)
+        self.optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        if self.clip:
+            self.clip_grads(self.params, self.clip)
+        self.optimizer.step()
+
+
 def plain_loop_seconds(
     module, batches: list, warmup: int, clip: float | None, algorithm: str = "norm"
 ) -> float:
-    """Seconds of the steps after ``warmup``: ``training_step`` -> zero_grad -> backward -> (clip) -> step; the
-    clipping is the Trainer's ``gradient_clip_algorithm`` (``norm`` or ``value``) at ``clip``."""
-    if algorithm not in ("norm", "value"):
-        raise ConfigError(f"trainer.gradient_clip_algorithm must be 'norm' or 'value', got {algorithm!r}")
-    clip_grads = torch.nn.utils.clip_grad_norm_ if algorithm == "norm" else torch.nn.utils.clip_grad_value_
-    optimizer = _first_optimizer(module.configure_optimizers())
-    params = [p for g in optimizer.param_groups for p in g["params"]]
+    """Seconds of the :class:`PlainSteps` (``clip``, ``algorithm``) over ``batches`` after ``warmup``."""
+    steps = PlainSteps(module, clip, algorithm)
     module.train()
     start = 0.0
     with warnings.catch_warnings():
@@ -79,12 +105,7 @@ def plain_loop_seconds(
         for i, batch in enumerate(batches):
             if i == warmup:
                 start = time.perf_counter()
-            loss = module.training_step(batch, i)
-            optimizer.zero_grad(set_to_none=True)
-            loss.backward()
-            if clip:
-                clip_grads(params, clip)
-            optimizer.step()
+            steps.step(batch, i)
     return time.perf_counter() - start
 
 
