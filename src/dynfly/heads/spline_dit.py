@@ -1,6 +1,7 @@
 """The paper's Spline-DiT head: conditional flow matching in B-spline control-point space.
 
-Training (per sample): pseudo-labels ``C* = Phi^+ Y*`` ``[B, N, 3]`` (a precomputed fitting matrix), noise
+Training (per sample): pseudo-labels ``C* = Phi^+ Y*`` ``[B, N, 3]`` (a precomputed fitting matrix: the
+pseudo-inverse for ``fit_method="pinv"``, its regularised forms for ``ridge`` / ``smooth``), noise
 ``Z ~ N(0, I)``, ``tau ~ U(0, 1)``, ``X_tau = (1 - tau) Z + tau C*``; ``L_FM = MSE(v, C* - Z)`` (mean over
 elements); the auxiliary estimate ``C_hat = Z + v`` is decoded by ``Phi`` into ``Y_hat`` ``[B, T, 3]`` for the
 dynamic-aware terms (the target term uses ``intent.target``).
@@ -117,7 +118,8 @@ class SplineDiTHead(TrajectoryHead):
 
     # ---- training ------------------------------------------------------------------------------------------
     def pseudo_labels(self, expert: Tensor) -> Tensor:
-        """``C* = Phi^+ Y*``: control points ``[B, N, 3]`` of expert waypoints ``[B, T, 3]``."""
+        """``C* = F Y*``: control points ``[B, N, 3]`` of expert waypoints ``[B, T, 3]``, ``F`` the fitting matrix of
+        ``fit_method`` (``Phi^+`` for pinv)."""
         check_expert(expert, self.horizon)
         return bspline.apply_fit(expert, self.fit.to(expert.dtype))
 
@@ -163,7 +165,8 @@ class SplineDiTHead(TrajectoryHead):
         return bspline.decode(ctrl, self.basis)
 
     def sample_control_points(self, context: Tensor, target: Tensor, noise: Tensor, steps: int) -> Tensor:
-        """The fast sampler: control points ``[B, N, 3]`` (float32) from pooled ``context`` ``[B, D]``."""
+        """The fast sampler: control points ``[B, N, 3]`` (float32) from pooled ``context`` ``[B, D]``, ``target``
+        ``[B, 3]`` (body frame, metres) and initial ``noise`` ``[B, N, 3]``, after ``steps`` of the solver."""
         net = self.inference_net()
         taus, time_emb = self._time_embeddings(net, steps, noise.device)
         return self._integrator()(net, context, target, noise, steps, taus, time_emb)
