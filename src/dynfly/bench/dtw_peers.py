@@ -8,6 +8,8 @@ is approximate (never below the exact value), which the rows record as a check.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 
 from dynfly.bench.report import Row, skipped, speedup_row
@@ -41,141 +43,147 @@ def _dtai():
 
 
 def run(s: BenchSettings) -> list[Row]:
-    from dynfly.metrics.dtw import dtw_batch, dtw_ragged
-
     rng = np.random.default_rng(0)
-    rows: list[Row] = []
-    fast = _fastdtw_fn()
-    dtai = _dtai()
-    reps = s.repeats
+    fast, dtai = _fastdtw_fn(), _dtai()
+    return [*_short_pair_rows(s, rng, fast, dtai), *_long_pair_rows(s, rng, fast, dtai)]
 
-    # ---- many 8x8 pairs
-    n = s.dtw_short_pairs
+
+def _peer_row(
+    figure: str,
+    ours: float,
+    peer_name: str,
+    calls: Callable[[], object],
+    pairs: int,
+    target: float,
+    repeats: int,
+    warmup: int,
+    details: dict,
+) -> Row:
+    """``ours`` (pairs/s) against the peer's ``pairs`` / the median seconds of ``calls()``."""
+    peer = pairs / measure(calls, repeats=repeats, warmup=warmup).seconds
+    return speedup_row(SECTION, figure, ours, peer_name, peer, "pairs/s", target, details=details)
+
+
+def _short_pair_rows(s: BenchSettings, rng: np.random.Generator, fast, dtai) -> list[Row]:
+    """Many 8x8 pairs against fastdtw, dtaidistance per pair, and dtaidistance's bulk OpenMP path."""
+    from dynfly.metrics.dtw import dtw_batch
+
+    n, reps = s.dtw_short_pairs, s.repeats
     a, b = random_walks(n, 8, rng), random_walks(n, 8, rng)
     dtw_batch(a[:2], b[:2])  # compiles / loads the kernel outside the timing
     ours = n / measure(lambda: dtw_batch(a, b), repeats=reps, warmup=1).seconds
     exact = dtw_batch(a, b)
     k = min(s.dtw_short_peer_pairs, n)
+    rows: list[Row] = []
     if fast is None:
         rows.append(
             skipped(SECTION, "8x8 pairs vs fastdtw", "pairs/s", "fastdtw is not installed", FASTDTW_TARGET)
         )
     else:
         approx = np.array([fast(a[i], b[i]) for i in range(k)])
-        peer = k / measure(lambda: [fast(a[i], b[i]) for i in range(k)], repeats=reps, warmup=0).seconds
+        details = {"pairs": n, "peer_pairs": k, "fastdtw_min_excess": float(np.min(approx - exact[:k]))}
         rows.append(
-            speedup_row(
-                SECTION,
+            _peer_row(
                 "8x8 pairs vs fastdtw r=1",
                 ours,
                 "fastdtw (per pair)",
-                peer,
-                "pairs/s",
+                lambda: [fast(a[i], b[i]) for i in range(k)],
+                k,
                 FASTDTW_TARGET,
-                details={
-                    "pairs": n,
-                    "peer_pairs": k,
-                    "fastdtw_min_excess": float(np.min(approx - exact[:k])),
-                },
+                reps,
+                0,
+                details,
             )
         )
     if dtai is None:
         rows.append(
             skipped(SECTION, "8x8 pairs vs dtaidistance", "pairs/s", "dtaidistance C library missing")
         )
-    else:
-        peer = (
-            k
-            / measure(
-                lambda: [dtai.distance_fast(a[i], b[i]) for i in range(k)], repeats=reps, warmup=1
-            ).seconds
+        return rows
+    rows.append(
+        _peer_row(
+            "8x8 pairs vs dtaidistance",
+            ours,
+            "dtw_ndim.distance_fast (per pair)",
+            lambda: [dtai.distance_fast(a[i], b[i]) for i in range(k)],
+            k,
+            DTAIDISTANCE_TARGET,
+            reps,
+            1,
+            {"pairs": n, "peer_pairs": k},
         )
-        rows.append(
-            speedup_row(
-                SECTION,
-                "8x8 pairs vs dtaidistance",
-                ours,
-                "dtw_ndim.distance_fast (per pair)",
-                peer,
-                "pairs/s",
-                DTAIDISTANCE_TARGET,
-                details={"pairs": n, "peer_pairs": k},
-            )
+    )
+    # dtaidistance's bulk C path: every pair among m series (m (m-1) / 2 DTWs), OpenMP-parallel
+    m = max(8, int(np.sqrt(2 * n)))
+    series = random_walks(m, 8, rng)
+    pairs = m * (m - 1) // 2
+    rows.append(
+        _peer_row(
+            "8x8 pairs vs dtaidistance bulk",
+            ours,
+            "dtw_ndim.distance_matrix_fast",
+            lambda: dtai.distance_matrix_fast(series, compact=True),
+            pairs,
+            DTAIDISTANCE_TARGET,
+            reps,
+            1,
+            {"series": m, "peer_pairs": pairs},
         )
-        # dtaidistance's bulk C path: every pair among m series (m (m-1) / 2 DTWs), OpenMP-parallel
-        m = max(8, int(np.sqrt(2 * n)))
-        series = random_walks(m, 8, rng)
-        pairs = m * (m - 1) // 2
-        peer_bulk = (
-            pairs
-            / measure(lambda: dtai.distance_matrix_fast(series, compact=True), repeats=reps, warmup=1).seconds
-        )
-        rows.append(
-            speedup_row(
-                SECTION,
-                "8x8 pairs vs dtaidistance bulk",
-                ours,
-                "dtw_ndim.distance_matrix_fast",
-                peer_bulk,
-                "pairs/s",
-                DTAIDISTANCE_TARGET,
-                details={"series": m, "peer_pairs": pairs},
-            )
-        )
+    )
+    return rows
 
-    # ---- episode-length ragged pairs
+
+def _long_pair_rows(s: BenchSettings, rng: np.random.Generator, fast, dtai) -> list[Row]:
+    """A few episode-length ragged pairs against fastdtw (timed once: seconds per call) and dtaidistance."""
+    from dynfly.metrics.dtw import dtw_ragged
+
     lo, hi = s.dtw_long_lengths
-    p = s.dtw_long_pairs
+    p, reps = s.dtw_long_pairs, s.repeats
     la, lb = rng.integers(lo, hi + 1, size=p), rng.integers(lo, hi + 1, size=p)
     paths_a = [random_walks(1, int(x), rng)[0] for x in la]
     paths_b = [random_walks(1, int(x), rng)[0] for x in lb]
-    ours_long = p / measure(lambda: dtw_ragged(paths_a, paths_b), repeats=reps, warmup=1).seconds
-    exact_long = dtw_ragged(paths_a, paths_b)
+    ours = p / measure(lambda: dtw_ragged(paths_a, paths_b), repeats=reps, warmup=1).seconds
+    exact = dtw_ragged(paths_a, paths_b)
     label = f"{lo}-{hi} point paths"
+    rows: list[Row] = []
     if fast is None:
         rows.append(
             skipped(SECTION, f"{label} vs fastdtw", "pairs/s", "fastdtw is not installed", FASTDTW_TARGET)
         )
     else:
         approx = np.array([fast(x, y) for x, y in zip(paths_a, paths_b)])
-        peer = (
-            p / measure(lambda: [fast(x, y) for x, y in zip(paths_a, paths_b)], repeats=1, warmup=0).seconds
-        )
+        details = {
+            "pairs": p,
+            "fastdtw_max_overestimate": float(np.max(approx / exact - 1.0)),
+            "fastdtw_min_excess": float(np.min(approx - exact)),
+        }
         rows.append(
-            speedup_row(
-                SECTION,
+            _peer_row(
                 f"{label} vs fastdtw r=1",
-                ours_long,
+                ours,
                 "fastdtw (per pair)",
-                peer,
-                "pairs/s",
+                lambda: [fast(x, y) for x, y in zip(paths_a, paths_b)],
+                p,
                 FASTDTW_TARGET,
-                details={
-                    "pairs": p,
-                    "fastdtw_max_overestimate": float(np.max(approx / exact_long - 1.0)),
-                    "fastdtw_min_excess": float(np.min(approx - exact_long)),
-                },
+                1,
+                0,
+                details,
             )
         )
     if dtai is None:
         rows.append(skipped(SECTION, f"{label} vs dtaidistance", "pairs/s", "dtaidistance C library missing"))
     else:
-        peer = (
-            p
-            / measure(
-                lambda: [dtai.distance_fast(x, y) for x, y in zip(paths_a, paths_b)], repeats=reps, warmup=1
-            ).seconds
-        )
         rows.append(
-            speedup_row(
-                SECTION,
+            _peer_row(
                 f"{label} vs dtaidistance",
-                ours_long,
+                ours,
                 "dtw_ndim.distance_fast (per pair)",
-                peer,
-                "pairs/s",
+                lambda: [dtai.distance_fast(x, y) for x, y in zip(paths_a, paths_b)],
+                p,
                 DTAIDISTANCE_TARGET,
-                details={"pairs": p},
+                reps,
+                1,
+                {"pairs": p},
             )
         )
     return rows
