@@ -128,7 +128,7 @@ def test_the_sampling_floor_counts_the_packed_small_layers_weights():
     (_, info), _ = sampling._floor(head, s, 1)
     net = head.inference_net()
     assert all(block.is_packed for block in net.blocks)
-    transposed = [w for block in net.blocks for w in block.packed_weights() if w.dim() == 2]
+    transposed = [w for block in net.blocks for w in block.transposed_weights()]
     assert transposed  # the case under test: hidden 64 packs every block layer as a transposed copy
     block_bytes = sum(p.numel() * p.element_size() for p in net.blocks.parameters() if p.dim() == 2)
     assert info["weight_mb_streamed"] * 1e6 >= s.sampler_steps * block_bytes

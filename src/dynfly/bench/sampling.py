@@ -96,7 +96,7 @@ def _floor(head, s: BenchSettings, batch: int):
     fn()  # builds the inference caches (bf16 copy, time embeddings, packed layers) outside the recording
     net = head.inference_net()
     # the packed layers' weights are streamed too: a small float32 layer multiplies with a transposed copy
-    params = [*net.parameters(), *(w for block in net.blocks for w in block.packed_weights())]
+    params = [*net.parameters(), *(w for block in net.blocks for w in block.transposed_weights())]
     gemms = record_gemms(fn, params)
     weight_bytes = sum(g.weight_bytes for g in gemms)
     per_sample_weights = sum(p.numel() * p.element_size() for p in net.parameters())

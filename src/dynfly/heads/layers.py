@@ -209,10 +209,11 @@ class PreNormEncoderBlock(nn.Module):
         """Whether :meth:`pack` has snapshot the layers (eval-mode CPU forwards then use the packs)."""
         return self._packed is not None
 
-    def packed_weights(self) -> list[Tensor]:
-        """The weights the packed layers multiply with (none unpacked): a small layer's transposed copy, which is
-        no parameter, or the oneDNN layout."""
-        return [] if self._packed is None else [layer.weight for layer in self._packed.values()]
+    def transposed_weights(self) -> list[Tensor]:
+        """The transposed copies the packed small float32 layers multiply with (none unpacked): plain tensors that
+        are no parameters (the other layers' oneDNN layouts are opaque)."""
+        packed = self._packed.values() if self._packed is not None else ()
+        return [layer.weight for layer in packed if layer.transposed]
 
     def native_weights(self) -> small_rows.EncoderBlockWeights:
         """The block's weights packed for :mod:`dynfly.native.small_rows` (snapshot on first use)."""
