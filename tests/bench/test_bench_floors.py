@@ -117,18 +117,21 @@ def test_bf16_support_follows_the_cpu_flags():
     assert cpu_bf16_native() == bool(cpu_flags() & {"avx512_bf16", "amx_bf16", "bf16"})
 
 
-def test_the_sampling_floor_counts_the_packed_small_layers_weights():
+@pytest.mark.parametrize("dtype", ["float32", "bfloat16"])
+def test_the_sampling_floor_counts_the_packed_layers_weights(dtype: str):
     """A small float32 layer multiplies with a transposed copy of its weight, which is no parameter: the floor
-    streamed 0.06 MB at hidden 64 where the blocks alone hold 0.16 MB per step."""
+    streamed 0.06 MB at hidden 64 where the blocks alone hold 0.16 MB per step. bf16 layers multiply with oneDNN
+    layouts, opaque tensors whose storage cannot be read (which stopped the bf16 rows)."""
     from dynfly.bench import sampling
     from dynfly.bench.settings import BenchSettings
 
     s = BenchSettings.smoke_run()
     head = sampling.paper_head(s)
+    head.inference_dtype = dtype
     (_, info), _ = sampling._floor(head, s, 1)
     net = head.inference_net()
     assert all(block.is_packed for block in net.blocks)
     transposed = [w for block in net.blocks for w in block.transposed_weights()]
-    assert transposed  # the case under test: hidden 64 packs every block layer as a transposed copy
+    assert bool(transposed) is (dtype == "float32")  # hidden 64: every fp32 block layer is a transposed copy
     block_bytes = sum(p.numel() * p.element_size() for p in net.blocks.parameters() if p.dim() == 2)
     assert info["weight_mb_streamed"] * 1e6 >= s.sampler_steps * block_bytes
