@@ -57,8 +57,24 @@ def test_resume_continues_the_step_count(base_run, tmp_path) -> None:
     assert resumed["global_step"] == 2 * first["global_step"] > 0
 
 
-def test_evaluate_rebuilds_the_model_from_the_checkpoint(base_run, tmp_path) -> None:
+def _flown_modules(monkeypatch) -> list:
+    """The modules ``closed_loop_policy`` is given (what the closed loop flies), recorded."""
+    import dynfly.closed_loop
+
+    flown: list = []
+    real = dynfly.closed_loop.closed_loop_policy
+
+    def recording(module, eval_cfg, device):
+        flown.append(module)
+        return real(module, eval_cfg, device)
+
+    monkeypatch.setattr(dynfly.closed_loop, "closed_loop_policy", recording)
+    return flown
+
+
+def test_evaluate_rebuilds_the_model_from_the_checkpoint(base_run, tmp_path, monkeypatch) -> None:
     _, first = base_run
+    flown = _flown_modules(monkeypatch)
     with composed(
         [
             f"ckpt_path={first['checkpoint']}",
@@ -73,11 +89,16 @@ def test_evaluate_rebuilds_the_model_from_the_checkpoint(base_run, tmp_path) -> 
     assert set(metrics["closed_loop"]["test_seen"]["full"]) >= PAPER_METRICS
     written = json.loads((tmp_path / "metrics.json").read_text())
     assert written["global_step"] == first["global_step"] and written["inference"] == {}
+    (module,) = flown  # the checkpoint's weights, every one of them, are what flew
+    stored = torch.load(first["checkpoint"], map_location="cpu", weights_only=False)["state_dict"]
+    flew = module.state_dict()
+    assert set(flew) == set(stored) and all(torch.equal(flew[k].cpu(), stored[k]) for k in stored)
 
 
-def test_evaluate_takes_the_samplers_inference_settings(base_run, tmp_path) -> None:
+def test_evaluate_takes_the_samplers_inference_settings(base_run, tmp_path, monkeypatch) -> None:
     """``inference.dtype=bfloat16`` evaluates a float32 run's checkpoint with bf16 weights, and says so."""
     _, first = base_run
+    flown = _flown_modules(monkeypatch)
     overrides = [f"ckpt_path={first['checkpoint']}", "eval.max_episodes=2", "eval.max_steps=8"]
     with composed(
         [*overrides, "eval.splits=[test_seen]", "inference.dtype=bfloat16"],
@@ -88,6 +109,8 @@ def test_evaluate_takes_the_samplers_inference_settings(base_run, tmp_path) -> N
     assert metrics["inference"] == {"dtype": "bfloat16"}
     assert json.loads((tmp_path / "metrics.json").read_text())["inference"] == {"dtype": "bfloat16"}
     assert set(metrics["closed_loop"]["test_seen"]["full"]) >= PAPER_METRICS
+    (module,) = flown
+    assert module.head.inference_dtype == "bfloat16" and module.head.inference_net().dtype == torch.bfloat16
 
 
 @pytest.mark.parametrize("head", ["fixed", "random"])
@@ -100,8 +123,10 @@ def test_parameter_free_heads_skip_training_and_still_evaluate(head: str, tmp_pa
 def test_expert_policy_succeeds_where_fixed_motion_fails(tmp_path) -> None:
     expert = _train(tmp_path / "expert", "policy=expert", "eval.max_steps=200")
     fixed = _train(tmp_path / "fixed", "head=fixed", "eval.max_steps=200")
-    assert expert["closed_loop"]["test_seen"]["full"]["SR"] >= 60.0
-    assert fixed["closed_loop"]["test_seen"]["full"]["SR"] < expert["closed_loop"]["test_seen"]["full"]["SR"]
+    flew, stayed = expert["closed_loop"]["test_seen"]["full"], fixed["closed_loop"]["test_seen"]["full"]
+    # the expert flies its own reference path to the stop; a fixed plan reaches no target
+    assert flew["SR"] == 100.0 and flew["NDTW"] > 99.9 and flew["NE"] < 1e-3
+    assert stayed["SR"] == 0.0 and stayed["NE"] > 10.0
 
 
 def test_cli_runs_and_reports_the_table(tmp_path) -> None:
