@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import contextlib
 import copy
+import math
 
 import pytest
 import torch
@@ -166,3 +167,16 @@ def test_packed_linear_of_a_layer_without_bias(in_dim: int, out_dim: int, transp
     with torch.no_grad():
         torch.testing.assert_close(packed(x), layer(x), atol=1e-5, rtol=0)
         torch.testing.assert_close(packed.add(x, residual), layer(x) + residual, atol=1e-5, rtol=0)
+
+
+def test_timestep_embedding_by_hand() -> None:
+    """DiT's layout: cosines then sines of ``tau * scale * max_period^(-i / half)``, a zero column for odd widths."""
+    from dynfly.heads.layers import timestep_embedding
+
+    got = timestep_embedding(torch.tensor([0.0, 0.5]), 4, scale=1.0)  # frequencies 1 and 10000^(-1/2) = 0.01
+    expected = [[1, 1, 0, 0], [math.cos(0.5), math.cos(0.005), math.sin(0.5), math.sin(0.005)]]
+    torch.testing.assert_close(got, torch.tensor(expected), atol=1e-6, rtol=0)
+    odd = timestep_embedding(torch.tensor([0.5]), 5)  # the default scale 1000: arguments 500 and 5
+    torch.testing.assert_close(
+        odd, torch.tensor([[math.cos(500), math.cos(5), math.sin(500), math.sin(5), 0.0]]), atol=1e-5, rtol=0
+    )

@@ -12,18 +12,31 @@ from dynfly.types import Intent
 from helpers import composed
 
 
-@pytest.mark.parametrize("head", ["mlp", "bspline", "spline_dit"])
-def test_a_float64_intent_plans_as_its_float32_copy(head: str, tmp_path) -> None:
+def _built(head: str, tmp_path) -> torch.nn.Module:
+    """The head of ``head={head}`` with every weight moved off its initial value (the Spline-DiT's zero output
+    layer would make its plans ``decode(noise)`` whatever the context)."""
     with composed([f"head={head}", "debug=fast"], output_dir=tmp_path) as cfg:
         model = build_head(cfg).eval()
+    gen = torch.Generator().manual_seed(3)
+    with torch.no_grad():
+        for p in model.parameters():
+            p.add_(0.05 * torch.randn(p.shape, generator=gen))
+    return model
+
+
+@pytest.mark.parametrize("head", ["mlp", "bspline", "spline_dit"])
+def test_a_float64_intent_plans_as_its_float32_copy(head: str, tmp_path) -> None:
+    model = _built(head, tmp_path)
     g = torch.Generator().manual_seed(0)
     context, target = torch.randn(3, model.context_dim, generator=g), torch.randn(3, 3, generator=g)
     noise = torch.randn(3, model.n_ctrl, 3, generator=g) if head == "spline_dit" else None
     with torch.no_grad():
         single = model.generate(Intent(context, target), noise=noise)
         double = model.generate(Intent(context.double(), target.double()), noise=noise)
+        other = model.generate(Intent(context + 1.0, target), noise=noise)
     assert double.dtype == torch.float32
     torch.testing.assert_close(double, single)
+    assert not torch.allclose(other, single, atol=1e-4)  # the plan reads the context
 
 
 @pytest.mark.parametrize("low", [torch.bfloat16, torch.float16])
@@ -31,8 +44,7 @@ def test_a_float64_intent_plans_as_its_float32_copy(head: str, tmp_path) -> None
 def test_a_half_precision_intent_outside_autocast_plans_and_trains_as_its_float32_copy(
     head: str, low: torch.dtype, tmp_path
 ) -> None:
-    with composed([f"head={head}", "debug=fast"], output_dir=tmp_path) as cfg:
-        model = build_head(cfg).eval()
+    model = _built(head, tmp_path)
     g = torch.Generator().manual_seed(0)
     context = torch.randn(3, model.context_dim, generator=g).to(low)
     target = torch.randn(3, 3, generator=g).to(low)

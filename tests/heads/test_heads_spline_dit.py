@@ -52,6 +52,27 @@ def test_pseudo_labels_are_the_pinv_fit() -> None:
     )
 
 
+def test_the_training_loss_is_flow_matching_on_the_pseudo_labels_plus_the_decoded_estimates_terms() -> None:
+    """``fm = mean((v - (C* - Z))^2)`` at ``X_tau = (1 - tau) Z + tau C*``, and the dynamic-aware terms of
+    ``Phi (Z + v)``, recomputed here from the same draws (noise first, then the flow times)."""
+    head = _randomised(SplineDiTHead(CONTEXT_DIM, HORIZON, **TINY)).train()
+    intent, expert = _intent(batch=4), expert_waypoints(4)
+    torch.manual_seed(0)
+    terms = head.loss(intent, expert)
+    phi = bspline.basis_matrix(8, 3, HORIZON, dtype=torch.float64).numpy()
+    c_star = torch.from_numpy(np.einsum("nt,btc->bnc", np.linalg.pinv(phi), expert.double().numpy())).float()
+    torch.manual_seed(0)
+    z = torch.randn_like(c_star)
+    tau = torch.rand(4)
+    x_tau = (1 - tau[:, None, None]) * z + tau[:, None, None] * c_star
+    v = head.net(x_tau, tau, intent.context.mean(dim=1), intent.target)
+    torch.testing.assert_close(terms["fm"], ((v - (c_star - z)) ** 2).mean(), atol=1e-5, rtol=1e-4)
+    estimate = torch.einsum("tn,bnc->btc", torch.from_numpy(phi).float(), z + v)
+    for name, value in head.dyn_loss.terms(estimate, expert, intent.target).items():
+        torch.testing.assert_close(terms[name], value, atol=1e-5, rtol=1e-4)
+    assert terms["fm"] > 0 and terms["pos"] > 0
+
+
 def test_untrained_head_predicts_zero_velocity() -> None:
     """Zero-initialised output: every step keeps the noise, so the trajectory is the decoded noise."""
     head = SplineDiTHead(CONTEXT_DIM, HORIZON, **TINY).eval()
