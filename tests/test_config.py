@@ -65,6 +65,34 @@ def test_loggers_construct(logger: str, tmp_path, monkeypatch) -> None:
         }[logger]
 
 
+NO_DYN, BASE_DYN = (0.0, 0.0, 0.0), (0.2, 0.05, 0.05)
+
+
+@pytest.mark.parametrize(
+    ("experiment", "front_end", "head", "dyn"),
+    [  # the paper's tables: component ablation, dynamics strength, compatibility
+        ("mlp_head", "LongFlyFrontEnd", "MLPHead", NO_DYN),
+        ("bspline_head", "LongFlyFrontEnd", "BSplineHead", NO_DYN),
+        ("bspline_dit", "LongFlyFrontEnd", "SplineDiTHead", NO_DYN),
+        ("base_dyn", "LongFlyFrontEnd", "SplineDiTHead", BASE_DYN),
+        ("no_dyn", "LongFlyFrontEnd", "SplineDiTHead", NO_DYN),
+        ("weak_dyn", "LongFlyFrontEnd", "SplineDiTHead", (0.1, 0.025, 0.025)),
+        ("strong_dyn", "LongFlyFrontEnd", "SplineDiTHead", (0.4, 0.1, 0.1)),
+        ("spatialfly", "SpatialFlyFrontEnd", "MLPHead", NO_DYN),
+        ("spatialfly_dyn", "SpatialFlyFrontEnd", "SplineDiTHead", BASE_DYN),
+    ],
+)
+def test_each_experiment_is_its_table_row(experiment, front_end, head, dyn, tmp_path) -> None:
+    """The front-end, head and (velocity, acceleration, heading) weights of each experiment; position, target
+    anchor and flow matching keep the paper's 1.0 / 0.1 / 1.0 in every one."""
+    with composed([f"+experiment={experiment}"], output_dir=tmp_path) as cfg:
+        assert cfg.front_end._target_.rsplit(".", 1)[-1] == front_end
+        assert cfg.head._target_.rsplit(".", 1)[-1] == head
+        assert (cfg.loss.vel, cfg.loss.acc, cfg.loss.head) == pytest.approx(dyn)
+        assert (cfg.loss.pos, cfg.loss.tar, cfg.loss.fm) == pytest.approx((1.0, 0.1, 1.0))
+        assert cfg.task_name == experiment
+
+
 def test_a_logger_or_callback_that_cannot_be_built_is_named(tmp_path) -> None:
     """logger=tensorboard without the package was Hydra's multi-line instantiate error."""
     from omegaconf import OmegaConf
