@@ -43,6 +43,17 @@ def test_oracle_only_success_and_a_far_stop() -> None:
     assert got["SR"] == 0.0 and got["OSR"] == 0.0 and got["NE"] == pytest.approx(30.0)
 
 
+def test_osr_is_over_the_commanded_waypoints_not_the_flown_path() -> None:
+    """TravelUAV's rule: a waypoint commanded 15 m from the target counts though the drone never flew it, and a
+    flown pass by the target counts for nothing when no commanded waypoint came within the radius."""
+    commanded_near = make_log(
+        line(0, 70), stopped=False, end_reason="collision", commanded=np.array([[85.0, 0, 0]])
+    )
+    assert one(commanded_near)["OSR"] == 100.0
+    flown_near = make_log(line(0, 95), stopped=False, end_reason="step_limit", commanded=line(0, 70)[::5])
+    assert one(flown_near)["OSR"] == 0.0
+
+
 def test_collision() -> None:
     log = make_log(line(0, 30), stopped=False, end_reason="collision")
     got = one(log)
