@@ -129,6 +129,21 @@ def test_expert_policy_succeeds_where_fixed_motion_fails(tmp_path) -> None:
     assert stayed["SR"] == 0.0 and stayed["NE"] > 10.0
 
 
+def test_a_seed_fixes_the_run(tmp_path) -> None:
+    """The same seed trains the same weights and gives the same metrics; another seed, other weights."""
+    runs = {
+        name: _train(tmp_path / name, "head=mlp", f"seed={seed}", "closed_loop=false")
+        for name, seed in (("a", 0), ("b", 0), ("c", 1))
+    }
+    weights = {
+        name: torch.load(run["checkpoint"], map_location="cpu", weights_only=False)["state_dict"]
+        for name, run in runs.items()
+    }
+    assert runs["a"]["open_loop"] == runs["b"]["open_loop"]
+    assert all(torch.equal(weights["a"][k], weights["b"][k]) for k in weights["a"])
+    assert not all(torch.equal(weights["a"][k], weights["c"][k]) for k in weights["a"])
+
+
 def test_cli_runs_and_reports_the_table(tmp_path) -> None:
     result = run_module(
         "dynfly.train",

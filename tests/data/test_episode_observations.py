@@ -164,6 +164,17 @@ def test_the_body_frames_rotation_entry_by_entry():
     np.testing.assert_allclose(east @ [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], atol=1e-12)  # the nose points east
 
 
+def test_the_body_frames_rotation_is_scipys():
+    """An independent reference for the same [x, y, z, w] convention: scipy's Rotation, on rotations that
+    pitch and roll as well as yaw (and on non-unit quaternions, which both normalise)."""
+    from scipy.spatial.transform import Rotation
+
+    q = np.random.default_rng(1).normal(size=(64, 4)) * 3.0
+    expected = Rotation.from_quat(q).as_matrix()
+    np.testing.assert_allclose(quat_to_matrix(q), expected, atol=1e-12)
+    np.testing.assert_allclose(quat_to_matrix(torch.from_numpy(q)).numpy(), expected, atol=1e-12)
+
+
 def test_instruction_features_are_fresh_arrays_of_the_parsed_text():
     text = "There is a target at a yaw angle of -37.5 degrees from you, 120 meters away."
     ids, (values, mask) = instruction_features(text, 16, 256)

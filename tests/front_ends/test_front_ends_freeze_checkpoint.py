@@ -70,9 +70,17 @@ def test_checkpoint_errors_name_the_setting(tmp_path):
 
 
 def test_checkpoint_then_freeze(batch, tmp_path):
-    path = _checkpoint(tmp_path, SpatialFlyFrontEnd(**SMALL))
+    """Frozen after loading: the checkpoint's weights, not a fresh draw, are what stay fixed."""
+    torch.manual_seed(1)
+    trained = SpatialFlyFrontEnd(**SMALL).eval()
+    path = _checkpoint(tmp_path, trained)
+    torch.manual_seed(2)
     fe = SpatialFlyFrontEnd(**SMALL, checkpoint=str(path), freeze=True)
     assert not any(p.requires_grad for p in fe.parameters()) and not fe.training
+    for k, v in trained.state_dict().items():
+        torch.testing.assert_close(fe.state_dict()[k], v, rtol=0, atol=0)
+    with torch.no_grad():
+        torch.testing.assert_close(fe(batch).context, trained(batch).context)
 
 
 def test_detach_target_setting():
