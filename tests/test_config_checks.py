@@ -313,3 +313,25 @@ def test_sampler_steps_for_a_head_without_a_sampler_are_warned_about(tmp_path: P
     assert steps_unused(mlp, None) is None
     with composed(["head=spline_dit", "debug=fast"], output_dir=tmp_path) as cfg:
         assert steps_unused(build_module(cfg), 4) is None
+
+
+class _RecordingSource:
+    """A source of ten samples per split that records the fraction each split was asked for."""
+
+    name = "recording"
+
+    def __init__(self) -> None:
+        self.fractions: dict[str, float] = {}
+
+    def dataset(self, split: str, horizon: int, history: int, fraction: float = 1.0) -> list[int]:
+        self.fractions[split] = fraction
+        return list(range(10))
+
+
+def test_the_data_fraction_is_the_training_splits_and_sample_limits_spread_evenly() -> None:
+    source = _RecordingSource()
+    data = DynflyDataModule(source=source, fraction=0.25, max_train_samples=4, max_val_samples=3)  # type: ignore[arg-type]
+    train, val, test = data.dataset("train"), data.dataset("val"), data.dataset("test_seen")
+    assert source.fractions == {"train": 0.25, "val": 1.0, "test_seen": 1.0}
+    assert list(train) == [0, 2, 5, 7] and list(val) == [0, 3, 6]  # every 10/4-th and 10/3-th sample
+    assert list(test) == list(range(10))  # no limit for test splits
