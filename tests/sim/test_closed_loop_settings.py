@@ -7,21 +7,19 @@ import json
 
 import torch
 from omegaconf import OmegaConf
+from test_closed_loop_summary import EVAL as DEFAULT_EVAL
 
 from dynfly.closed_loop import module_policy, run_closed_loop
 from dynfly.metrics.report import closed_loop_report
 
+#: the summary tests' settings with every flight and metric setting moved off its default
 EVAL = {
-    "splits": ["test_seen", "unseen_map"],
-    "max_episodes": 2,
-    "batch_size": 256,
+    **DEFAULT_EVAL,
     "max_steps": 30,
     "execute": 3,
     "stop_distance": 12.0,
     "success_radius": 5.0,
     "ndtw_eta": 20.0,
-    "steps": None,
-    "plot_episodes": 0,
 }
 
 
