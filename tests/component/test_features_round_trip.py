@@ -161,3 +161,8 @@ def test_export_of_features_keeps_their_episode_ids(tmp_path):
     again = FeaturesSource(out).dataset("train", 7, 4)
     assert again.episode_ids == ["ep/x", "ep/y", "ep/z"]
     assert again.tensors[schema.EPISODE].tolist() == [0, 1, 1, 2]
+    # the front-end's intent is written, never the expert's target (the precomputed front-end would read it back)
+    torch.testing.assert_close(again.tensors[schema.PRED_TARGET], batch[schema.PRED_TARGET])
+    torch.testing.assert_close(again.tensors[schema.CONTEXT], batch[schema.PRED_TARGET].repeat(1, 2))
+    torch.testing.assert_close(again.tensors[schema.TARGET], wp[:, 4])
+    assert not torch.allclose(again.tensors[schema.PRED_TARGET], again.tensors[schema.TARGET])

@@ -38,10 +38,11 @@ def write_episode(
     quats: np.ndarray,
     target: list[float],
     every: int = 5,
-    depth_value: int = 255,
+    depth_value: int | dict[str, int] = 255,
     image_size: int = 32,
 ) -> Path:
-    """One episode folder; returns the merged_data.json path relative to ``root``."""
+    """One episode folder; returns the merged_data.json path relative to ``root``. ``depth_value``: the depth
+    code of every view's image outside its top-left quarter, or one per view name."""
     folder = root / map_name / uuid
     folder.mkdir(parents=True, exist_ok=True)
     index = list(range(0, len(positions), every))
@@ -70,7 +71,8 @@ def write_episode(
     (folder / "object_description.json").write_text(json.dumps(["A red car.", "A small red car."]))
     for i in index:
         for v in VIEWS:
-            img = np.full((image_size, image_size), depth_value, np.uint8)
+            value = depth_value[v] if isinstance(depth_value, dict) else depth_value
+            img = np.full((image_size, image_size), value, np.uint8)
             img[: image_size // 2, : image_size // 2] = 51  # 20 m in the top-left quarter
             write_png(folder / f"{v}camera_depth" / f"{i:06d}.png", img)
     return folder.relative_to(root) / "merged_data.json"

@@ -85,6 +85,23 @@ def test_depth_pngs_are_metres_and_resized(tree):
     assert no_depth[schema.DEPTH].shape == (5, 1, 1)
 
 
+def test_each_view_folder_fills_its_place_in_the_view_order(tmp_path):
+    """front, rear, left, right, down (schema.VIEWS): each view's depth comes from its own folder."""
+    codes = {"front": 10, "rear": 20, "left": 30, "right": 40, "down": 50}
+    rel = write_episode(
+        tmp_path,
+        "NewYorkCity",
+        "v",
+        *straight(11, np.array([0, 0, -10.0]), np.array([1.0, 0, 0]), LEVEL),
+        [10, 0, -10],
+        depth_value=codes,
+    )
+    (tmp_path / "trainset.json").write_text(json.dumps([{"json": str(rel), "frame": 0}]))
+    depth = OpenUAVSource(tmp_path, view_size=16).dataset("train", 7, 4)[0][schema.DEPTH]
+    expected = np.array([codes[v] / 2.55 for v in schema.VIEWS])
+    np.testing.assert_allclose(depth[:, 8:, 8:].reshape(5, -1).mean(axis=1), expected, rtol=1e-5)
+
+
 def test_episode_fields_and_splits(tree):
     src = OpenUAVSource(tree)
     (ep,) = src.episodes("train")

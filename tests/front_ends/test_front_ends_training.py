@@ -142,3 +142,15 @@ def test_waypoint_history_steps_carry_the_displacement_to_the_next_step():
     torch.testing.assert_close(pos, torch.tensor([[0.0, 0.0, 0.0], [-2.0, 1.0, 0.0], [-1.0, 0.0, 0.0]]))
     torch.testing.assert_close(disp, torch.tensor([[0.0, 0.0, 0.0], [1.0, -1.0, 0.0], [1.0, 0.0, 0.0]]))
     torch.testing.assert_close(m, torch.tensor([0.0, 1.0, 1.0]))
+
+
+def test_the_traveluav_intent_loss_by_hand():
+    """L1 on the distance plus ``1 - cos`` on the direction: distances 5 and 10 against 5, both at cos 0.8."""
+    from dynfly.front_ends.base import intent_loss
+
+    pred = torch.tensor([[3.0, 4.0, 0.0], [6.0, 8.0, 0.0]])
+    expert = torch.tensor([[0.0, 5.0, 0.0], [0.0, 5.0, 0.0]])
+    torch.testing.assert_close(intent_loss(pred, expert), torch.tensor((0 + 5) / 2 + (0.2 + 0.2) / 2))
+    torch.testing.assert_close(
+        intent_loss(pred, expert, "smooth_l1"), torch.tensor((2.5 + 0.5 + 0 + 5.5 + 2.5 + 0) / 6)
+    )

@@ -38,3 +38,13 @@ def test_occluded_by_a_wall():
     assert visible(
         [0.0, 0.0, -25.0], 0.0, [TARGET, [5.0, -5.0, -4.0, 6.0, 5.0, 0.0]], stop=30.0
     )  # over a low wall
+
+
+def test_a_wall_that_hides_the_centre_leaves_the_top_face_in_sight():
+    """The detector also looks at a point just under the target's top face: a wall reaching 1.4 m hides the
+    centre (1 m up) from 1.5 m up, but not the top (2 m)."""
+    low_wall = [5.0, -5.0, -1.4, 6.0, 5.0, 0.0]
+    assert visible([0.0, 0.0, -1.5], 0.0, [TARGET, low_wall])
+    assert not visible(
+        [0.0, 0.0, -1.5], 0.0, [TARGET, [5.0, -5.0, -2.5, 6.0, 5.0, 0.0]]
+    )  # taller than the target
