@@ -241,6 +241,20 @@ def test_a_resume_must_leave_the_optimizer_as_it_was_and_something_to_train(
         check_resume_checkpoint(str(done), small_module, cfg)
 
 
+def test_a_resume_must_leave_the_scheduler_as_it_was(small_module, tmp_path: Path) -> None:
+    """Lightning restores the scheduler state too: a changed gamma (scheduler/step.yaml's is 0.1) would not apply."""
+    overrides = ["+experiment=base_dyn", "debug=fast", "trainer.max_epochs=3", "scheduler=step"]
+    with composed(overrides, output_dir=tmp_path) as cfg:
+        path = _resume_checkpoint(tmp_path, small_module, cfg)
+        check_resume_checkpoint(str(path), small_module, cfg)
+        cfg.scheduler.gamma = 0.5
+        with pytest.raises(
+            ConfigError,
+            match=r"restores the checkpoint's scheduler state.*scheduler\.gamma=0\.1 \(now 0\.5\)",
+        ):
+            check_resume_checkpoint(str(path), small_module, cfg)
+
+
 def test_an_unknown_eval_key_and_an_execute_past_the_horizon_are_named(tmp_path: Path) -> None:
     """A misspelt +eval.max_step=5 was silently ignored; eval.execute=10 flew 7 waypoints while recording 10."""
     with (
