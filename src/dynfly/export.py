@@ -133,9 +133,9 @@ def export(
     args = check_arguments(out, format, steps, tokens, opset)
     check_steps_apply(layer.head, args.steps)
     make_parent(args.out)
-    layer = layer.cpu().eval()
+    layer = copy.deepcopy(layer).cpu().eval()  # the caller's layer stays where and as it was
     ns = noise_shape(layer.head)
-    head = copy.deepcopy(layer.head).requires_grad_(False)  # the file's outputs need no autograd
+    head = layer.head.requires_grad_(False)  # the file's outputs need no autograd
     # the eager sampler's fast paths stay out of the file
     for attribute, portable in PORTABLE_SAMPLER.items():
         if hasattr(head, attribute):

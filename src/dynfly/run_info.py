@@ -9,15 +9,18 @@ from pathlib import Path
 from typing import Any
 
 
-def git_revision() -> str | None:
-    """The checked-out commit (with ``-dirty`` when tracked files have local changes; untracked files, e.g. a new
-    plugin folder, do not count), or None outside a git work tree."""
+def git_revision(where: str | Path | None = None) -> str | None:
+    """The commit checked out in the git work tree holding ``where`` (default: the running dynfly's own code,
+    whichever directory the run starts from), with ``-dirty`` when tracked files have local changes (untracked
+    files, e.g. a new plugin folder, do not count); None outside a git work tree (an installed wheel)."""
+    cwd = Path(where) if where is not None else Path(__file__).resolve().parent
     try:
         rev = subprocess.run(
-            ["git", "rev-parse", "HEAD"], capture_output=True, text=True, timeout=5, check=True
+            ["git", "rev-parse", "HEAD"], cwd=cwd, capture_output=True, text=True, timeout=5, check=True
         )
         dirty = subprocess.run(
             ["git", "status", "--porcelain", "--untracked-files=no"],
+            cwd=cwd,
             capture_output=True,
             text=True,
             timeout=5,

@@ -126,3 +126,12 @@ def test_bad_export_arguments(dit_ckpt, tmp_path):
         export_mod.export(layer, tmp_path / "x", format="onnx", opset=13)
     with pytest.raises(SystemExit, match="unknown argument"):
         export_mod.main([f"ckpt_path={dit_ckpt}", "out=x", "fromat=onnx"])
+
+
+def test_export_leaves_the_callers_layer_as_it_was(dit_ckpt, tmp_path):
+    """export() moved the caller's MotionLayer to the CPU and into eval mode in place."""
+    layer = MotionLayer.from_checkpoint(dit_ckpt)
+    layer.head.train()
+    grads = [p.requires_grad for p in layer.head.parameters()]
+    export_mod.export(layer, tmp_path / "m.pt2", steps=2)
+    assert layer.head.training and [p.requires_grad for p in layer.head.parameters()] == grads
