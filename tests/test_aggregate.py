@@ -314,9 +314,41 @@ def test_printed_tables_fit_the_console_or_keep_the_full_columns(tmp_path: Path,
     markdown = result.written[0].parent / f"{next(iter(result.tables)).key}.md"
     squeezed = "".join(text.split())  # the caption may wrap
     narrow = width == 60
-    assert ("Hard" in text.replace("Easy / Hard", "")) == (not narrow)
-    assert ("".join(f"Full only; Easy / Hard in {markdown}".split()) in squeezed) == narrow
+    assert ("Hard" in text.replace("Full only; Hard", "")) == (not narrow)
+    assert ("".join(f"Full only; Hard in {markdown}".split()) in squeezed) == narrow  # the table's own levels
     assert "15.00" in text and "Variant A" in text  # the cells and the row names are whole
+
+
+@pytest.mark.parametrize(
+    ("levels", "caption"), [(("easy", "hard"), "Easy only; Hard in x.md"), (("full",), None)]
+)
+def test_a_narrow_console_keeps_a_difficulty_the_table_has(levels, caption) -> None:
+    """A table without Full columns crashed the narrow fallback (it asked for Full); one of a single difficulty
+    has nothing to leave out and prints whole, uncaptioned."""
+    import io
+
+    from rich.console import Console
+    from rich.table import Table
+
+    from dynfly.console import print_within_width
+
+    asked = []
+
+    def table_of(kept):
+        asked.append(kept)
+        table = Table()
+        for level in kept or levels:
+            for i in range(4):
+                table.add_column(f"{level} column {i} with a long header")
+        return table
+
+    buffer = io.StringIO()
+    print_within_width(Console(file=buffer, width=60), table_of, "x.md", levels)
+    squeezed = "".join(buffer.getvalue().split())
+    if caption is None:
+        assert asked == [None] and "only;" not in squeezed
+    else:
+        assert asked == [None, ("easy",)] and "".join(caption.split()) in squeezed
 
 
 def test_an_evaluate_sweep_names_the_data_its_checkpoints_report(tmp_path: Path) -> None:

@@ -17,20 +17,28 @@ def wide_console(console: Any = None) -> Any:
     return console if console.is_terminal else Console(width=220)
 
 
-def print_within_width(console: Any, table_of: Callable[[Sequence[str] | None], Any], rest_in: str) -> None:
-    """Print the rich table ``table_of(None)`` (every difficulty's columns) where its columns fit ``console``'s
-    width unwrapped; else ``table_of(("full",))``, the same rows with the Full columns alone, captioned with where
-    Easy and Hard are (``rest_in``, e.g. a file; "" for no place), so that no cell is folded."""
+def print_within_width(
+    console: Any,
+    table_of: Callable[[Sequence[str] | None], Any],
+    rest_in: str,
+    levels: Sequence[str] = ("full", "easy", "hard"),
+) -> None:
+    """Print the rich table ``table_of(None)`` (the columns of every difficulty in ``levels``) where its columns fit
+    ``console``'s width unwrapped; else the same rows with one difficulty's columns alone (Full where the table has
+    it), captioned with where the others are (``rest_in``, e.g. a file; "" for no place), so that no cell is
+    folded. A table of one difficulty has nothing to leave out and prints whole."""
     from rich.measure import Measurement
 
     wide = table_of(None)
     # measured against any width: at the console's own, rich clamps the maximum to it
     unbounded = console.options.update_width(1 << 20)
-    if Measurement.get(console, unbounded, wide).maximum <= console.width:
+    if len(levels) <= 1 or Measurement.get(console, unbounded, wide).maximum <= console.width:
         console.print(wide)
         return
-    table = table_of(("full",))
-    table.caption = "Full only; Easy / Hard" + (f" in {rest_in}" if rest_in else "")
+    kept = "full" if "full" in levels else levels[0]
+    table = table_of((kept,))
+    others = " / ".join(level.capitalize() for level in levels if level != kept)
+    table.caption = f"{kept.capitalize()} only; {others}" + (f" in {rest_in}" if rest_in else "")
     console.print(table)
 
 

@@ -163,7 +163,8 @@ def print_aggregate(result: Aggregate, console: Any = None) -> None:
     console = wide_console(console)
     for table in result.tables:
         markdown = str(result.written[0].parent / f"{table.key}.md") if result.written else ""
-        print_within_width(console, lambda levels, table=table: to_rich(table, levels), markdown)
+        levels = list(dict.fromkeys(column[1] for column in table.columns))
+        print_within_width(console, lambda kept, table=table: to_rich(table, kept), markdown, levels)
     status = result.status
     expected = "?" if status.expected is None else str(len(status.expected))
     console.print(f"[bold]{len(status.done)}[/bold] of {expected} jobs finished in {result.sweep_dir}")
