@@ -177,3 +177,35 @@ def test_another_sweeper_keeps_every_job_folder(tmp_path: Path) -> None:
     status = aggregate(sweep, figure=False).status
     assert status.expected is None and not status.foreign
     assert ("+experiment=z", "seed=0", "debug=fast") in status.done
+
+
+@pytest.mark.parametrize(
+    ("field", "value", "message"),
+    [
+        (
+            "splits",
+            ["test_unsen"],
+            r"dynfly_table\.tables\[0\]\.splits: unknown splits \['test_unsen'\]; known: \[",
+        ),
+        (
+            "metrics",
+            ["SR", "SPLL"],
+            r"dynfly_table\.tables\[0\]\.metrics: unknown metrics \['SPLL'\]; known: \['NDTW'",
+        ),
+        ("metrics", "SR", r"dynfly_table\.tables\[0\]\.metrics='SR': expected a list of metrics"),
+        (
+            "paper",
+            "component_ablaton",
+            r"dynfly_table\.tables\[0\]\.paper='component_ablaton': no published table",
+        ),
+    ],
+)
+def test_a_misspelt_table_name_is_one_line(tmp_path: Path, field: str, value, message: str) -> None:
+    """A misspelt split or metric gave a column of empty cells beside 'every job finished'; a misspelt paper
+    table was a KeyError traceback."""
+    sweep = write_sweep(tmp_path)
+    multirun = OmegaConf.load(sweep / "multirun.yaml")
+    multirun.dynfly_table.tables[0][field] = value
+    OmegaConf.save(multirun, sweep / "multirun.yaml")
+    with pytest.raises(ConfigError, match=message):
+        aggregate(sweep, figure=False)

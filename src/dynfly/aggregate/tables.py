@@ -13,7 +13,7 @@ from omegaconf import DictConfig, OmegaConf
 from dynfly.aggregate.jobs import Job, SweepStatus
 from dynfly.aggregate.overrides import Overrides, same_value, split_override, value_string, without_seed
 from dynfly.errors import ConfigError
-from dynfly.metrics.names import DIFFICULTIES, NAVIGATION_METRICS, REPORT_SPLITS
+from dynfly.metrics.names import CLOSED_LOOP_METRICS, DIFFICULTIES, NAVIGATION_METRICS, REPORT_SPLITS
 from dynfly.metrics.tables import Block, Cell, ResultTable, Row
 from dynfly.paper_tables import PUBLISHED_SOURCE, paper_table
 
@@ -108,6 +108,8 @@ TABLE_KEYS = frozenset({"name", "dataset", "rows", "tables", "figure"})
 TABLE_SPEC_KEYS = frozenset({"key", "title", "paper", "splits", "difficulties", "metrics", "improvement"})
 FIGURE_KEYS = frozenset({"x", "title", "split", "difficulty", "metrics"})
 IMPROVEMENT_KEYS = frozenset({"label", "of", "over"})
+#: the metrics a table's columns may hold: every metric of a job's closed-loop report
+TABLE_METRICS: tuple[str, ...] = CLOSED_LOOP_METRICS
 
 
 def _check_keys(where: str, block: object, known: frozenset[str]) -> None:
@@ -119,9 +121,36 @@ def _check_keys(where: str, block: object, known: frozenset[str]) -> None:
 
 
 def _check_difficulties(where: str, levels: Sequence[str]) -> None:
-    unknown = [d for d in levels if d not in DIFFICULTIES]
+    _check_names(where, "difficulties", levels, DIFFICULTIES)
+
+
+def _check_names(where: str, what: str, names: object, known: Sequence[str]) -> None:
+    """``names`` must be a list of ``known`` names; one that is not (a misspelt split or metric) would give a
+    column of empty cells beside jobs that all finished."""
+    if not isinstance(names, list | tuple) or not all(isinstance(n, str) for n in names):
+        raise ConfigError(f"{where}={names!r}: expected a list of {what}")
+    unknown = [n for n in names if n not in known]
     if unknown:
-        raise ConfigError(f"{where}: unknown difficulties {unknown}; known: {list(DIFFICULTIES)}")
+        raise ConfigError(f"{where}: unknown {what} {unknown}; known: {list(known)}")
+
+
+def _check_table_spec(where: str, spec: dict, splits: Sequence[str]) -> None:
+    """The names of one ``dynfly_table.tables[i]`` entry (``splits``: those a report can hold and the jobs')."""
+    from dynfly.paper_tables import PAPER_TABLES
+
+    _check_keys(where, spec, TABLE_SPEC_KEYS)
+    if spec.get("difficulties"):
+        _check_difficulties(f"{where}.difficulties", spec["difficulties"])
+    if spec.get("splits"):
+        _check_names(f"{where}.splits", "splits", spec["splits"], splits)
+    if spec.get("metrics"):
+        _check_names(f"{where}.metrics", "metrics", spec["metrics"], TABLE_METRICS)
+    if spec.get("paper") is not None and spec["paper"] not in PAPER_TABLES:
+        raise ConfigError(
+            f"{where}.paper={spec['paper']!r}: no published table of that name; known: {list(PAPER_TABLES)}"
+        )
+    if spec.get("improvement"):
+        _check_keys(f"{where}.improvement", spec["improvement"], IMPROVEMENT_KEYS)
 
 
 def table_specs(config: DictConfig | None, jobs: Sequence[Job]) -> list[dict]:
@@ -145,11 +174,9 @@ def table_specs(config: DictConfig | None, jobs: Sequence[Job]) -> list[dict]:
         present = list(REPORT_SPLITS)
     out = []
     for i, spec in enumerate(specs):
-        _check_keys(f"dynfly_table.tables[{i}]", spec, TABLE_SPEC_KEYS)
-        if spec.get("difficulties"):
-            _check_difficulties(f"dynfly_table.tables[{i}].difficulties", spec["difficulties"])
-        if spec.get("improvement"):
-            _check_keys(f"dynfly_table.tables[{i}].improvement", spec["improvement"], IMPROVEMENT_KEYS)
+        _check_table_spec(
+            f"dynfly_table.tables[{i}]", spec, [*REPORT_SPLITS, *sorted(found - set(REPORT_SPLITS))]
+        )
         key = spec.get("key") or (name if len(specs) == 1 else f"{name}_{i}")
         out.append(
             {
