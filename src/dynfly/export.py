@@ -37,6 +37,7 @@ import torch
 from omegaconf import OmegaConf
 from torch import Tensor, nn
 
+from dynfly.errors import ConfigError
 from dynfly.export_arguments import (
     MIN_OPSET,
     check_arguments,
@@ -74,18 +75,25 @@ Export a dynfly checkpoint's motion layer (its whole sampler) as one self-contai
 def noise_shape(head: TrajectoryHead) -> tuple[int, ...] | None:
     """Per-sample shape of ``head``'s sampler noise, or None for deterministic heads.
 
-    A head may declare it as ``noise_shape``; otherwise flow heads with ``n_ctrl`` control points use
-    ``(n_ctrl, 3)`` and the random baseline ``(horizon, 2)``.
+    A head may declare it as ``noise_shape``; otherwise a head with a sampler (a ``steps`` attribute, as the
+    Spline-DiT and plugin flow heads keep) and ``n_ctrl`` control points uses ``(n_ctrl, 3)``, and the random
+    baseline ``(horizon, 2)``. A sampler head with neither is a :class:`ConfigError`: exported without a noise
+    input, its program would draw fresh noise inside, and equal inputs would give different waypoints.
     """
     declared = getattr(head, "noise_shape", None)
     if declared is not None:
         return tuple(int(s) for s in declared)
-    from dynfly.heads import RandomHead, SplineDiTHead
+    from dynfly.heads import RandomHead
 
-    if isinstance(head, SplineDiTHead):
-        return (int(head.n_ctrl), 3)
     if isinstance(head, RandomHead):
         return (int(head.horizon), 2)
+    if getattr(head, "steps", None) is not None:
+        if getattr(head, "n_ctrl", None) is None:
+            raise ConfigError(
+                f"export: the {type(head).__name__} has a sampler (steps) but declares no noise_shape: set "
+                "self.noise_shape = (per-sample noise shape) so the file takes its noise as an input"
+            )
+        return (int(head.n_ctrl), 3)
     return None
 
 

@@ -135,3 +135,22 @@ def test_export_leaves_the_callers_layer_as_it_was(dit_ckpt, tmp_path):
     grads = [p.requires_grad for p in layer.head.parameters()]
     export_mod.export(layer, tmp_path / "m.pt2", steps=2)
     assert layer.head.training and [p.requires_grad for p in layer.head.parameters()] == grads
+
+
+def test_a_plugin_flow_heads_noise_is_an_input_of_its_file():
+    """A sampler head (``steps``) without the Spline-DiT's class: its n_ctrl gives the noise input's shape, and
+    one with neither n_ctrl nor noise_shape is refused (its program would draw noise inside)."""
+    from dynfly.errors import ConfigError
+
+    class FlowHead(torch.nn.Module):
+        steps, n_ctrl, horizon = 4, 6, 7
+
+    assert export_mod.noise_shape(FlowHead()) == (6, 3)
+    FlowHead.noise_shape = (5, 2)
+    assert export_mod.noise_shape(FlowHead()) == (5, 2)
+    del FlowHead.noise_shape
+    FlowHead.n_ctrl = None
+    with pytest.raises(
+        ConfigError, match=r"the FlowHead has a sampler \(steps\) but declares no noise_shape"
+    ):
+        export_mod.noise_shape(FlowHead())
