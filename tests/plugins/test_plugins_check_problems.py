@@ -83,6 +83,17 @@ def test_a_plugin_whose_yaml_lies_directly_under_conf_provides_nothing(capsys: p
     ]
 
 
+def test_a_plugin_option_shadowed_in_an_unlisted_group_fails_the_check(capsys: pytest.CaptureFixture) -> None:
+    """--check compared the head and front_end options alone: a plugin's experiment/base_dyn.yaml, which the
+    built-in one shadows, passed."""
+    module = unique("shadow")
+    experiment = "# @package _global_\ndefaults:\n  - override /head: shadow\n"
+    files = {"head/shadow.yaml": head_yaml(f"{module}.ToyHead"), "experiment/base_dyn.yaml": experiment}
+    write_plugin(Path.cwd() / "plugins", "shadow", module, GOOD_HEAD, files)
+    found = problems_of_check(capsys)
+    assert len(found) == 1 and found[0].startswith("experiment option 'base_dyn' is provided 2 times: built-in")
+
+
 def test_a_plugin_with_an_empty_conf_provides_nothing(capsys: pytest.CaptureFixture) -> None:
     plugin = write_plugin(Path.cwd() / "plugins", "empty", unique("empty"), GOOD_HEAD, {})
     (plugin / "conf").mkdir()

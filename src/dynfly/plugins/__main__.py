@@ -16,7 +16,7 @@ from pathlib import Path
 from rich.table import Table
 
 from dynfly.console import wide_console
-from dynfly.plugins.catalog import MODEL_GROUPS, Row, discovery_problems, rows
+from dynfly.plugins.catalog import MODEL_GROUPS, Row, catalog, discovery_problems, rows
 from dynfly.plugins.discovery import Discovery, discover, plugin_roots
 from dynfly.plugins.errors import PluginError
 from dynfly.plugins.validation import describe_config, resolve_target
@@ -51,8 +51,9 @@ def options_table(listing: list[Row]) -> Table:
 
 def problems(discovery: Discovery, listing: list[Row], check: bool) -> list[str]:
     """Every problem to print below the table: roots, skipped plugins, yaml syntax errors, plugins providing no
-    option, module clashes and (``check``) imports."""
-    found = discovery_problems(discovery, [row.option for row in listing])
+    option, module clashes, option clashes in every group (not the listed ones alone: a plugin's
+    ``experiment/base_dyn.yaml`` is shadowed by the built-in one) and (``check``) the listed options' imports."""
+    found = discovery_problems(discovery, catalog(discovery))
     if check:
         for row in listing:
             if row.option.plugin is None or row.target is None:
