@@ -91,7 +91,9 @@ def test_a_plugin_option_shadowed_in_an_unlisted_group_fails_the_check(capsys: p
     files = {"head/shadow.yaml": head_yaml(f"{module}.ToyHead"), "experiment/base_dyn.yaml": experiment}
     write_plugin(Path.cwd() / "plugins", "shadow", module, GOOD_HEAD, files)
     found = problems_of_check(capsys)
-    assert len(found) == 1 and found[0].startswith("experiment option 'base_dyn' is provided 2 times: built-in")
+    assert len(found) == 1 and found[0].startswith(
+        "experiment option 'base_dyn' is provided 2 times: built-in"
+    )
 
 
 def test_a_plugin_with_an_empty_conf_provides_nothing(capsys: pytest.CaptureFixture) -> None:
