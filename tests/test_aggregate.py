@@ -219,6 +219,21 @@ def test_an_evaluation_sweeps_rerun_runs_evaluate(tmp_path: Path, capsys: pytest
     )
 
 
+def test_a_removed_sweep_axis_stays_removed_in_the_rerun(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A sweep run with ``~hydra.sweeper.params.seed`` has no seed axis; its rerun dropped that override, so the
+    sweep file's seeds were swept again and none of the rerun's jobs was the sweep's."""
+    sweep = write_sweep(tmp_path)
+    multirun = OmegaConf.load(sweep / "multirun.yaml")
+    multirun.hydra.overrides.hydra = [*multirun.hydra.overrides.hydra, "~hydra.sweeper.params.seed"]
+    OmegaConf.save(multirun, sweep / "multirun.yaml")
+    assert main([str(sweep), "--rerun-missing", "--no-figure"]) == 0
+    commands = [shlex.split(line) for line in capsys.readouterr().out.strip().splitlines()]
+    assert commands and all("~hydra.sweeper.params.seed" in c for c in commands)
+    assert not any(o.startswith("hydra.sweeper.params") for c in commands for o in c)  # the swept values go
+
+
 def test_rerun_into_the_sweep_completes_it(tmp_path: Path) -> None:
     sweep = write_sweep(tmp_path)
     # what the rerun writes: the missing job, finished, in a nested sweep folder

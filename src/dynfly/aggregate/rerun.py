@@ -33,14 +33,7 @@ def rerun_commands(
     if config_dir:
         base += ["-cd", config_dir]
     base += ["-cn", str(job.config_name), "--multirun"]
-    keep_hydra = [
-        str(o)
-        for o in multirun.hydra.overrides.get("hydra", [])
-        if not str(o)
-        .lstrip("+~")
-        .startswith(("hydra.sweep.", "hydra.sweeper.params", "hydra.run.", "hydra.mode"))
-    ]
-    base += keep_hydra
+    base += [str(o) for o in multirun.hydra.overrides.get("hydra", []) if _kept_in_rerun(str(o))]
     callback = OmegaConf.select(multirun, "hydra.callbacks.aggregate")
     if callback is not None:
         plus = "" if "sweep_dir" in callback else "+"
@@ -49,6 +42,17 @@ def rerun_commands(
         [*base, f"hydra.sweep.dir={sweep_dir / f'rerun-{stamp}-{i}'}", *combo]
         for i, combo in enumerate(_as_products(incomplete))
     ]
+
+
+def _kept_in_rerun(override: str) -> bool:
+    """Whether a sweep's hydra override goes into its rerun: not its folders or mode, nor the swept values (the
+    rerun names each job's own), but a removed sweep axis (``~hydra.sweeper.params.seed``) stays removed, or the
+    sweep file's values for it would be swept again (3 jobs run for 1 missing, none of them the sweep's)."""
+    if override.startswith("~hydra.sweeper.params."):
+        return True
+    return not override.lstrip("+~").startswith(
+        ("hydra.sweep.", "hydra.sweeper.params", "hydra.run.", "hydra.mode")
+    )
 
 
 def sweep_entry(multirun: DictConfig) -> str:
