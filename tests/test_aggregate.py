@@ -308,6 +308,62 @@ def test_callback_and_figure(tmp_path: Path) -> None:
     assert (tables / "fake_sensitivity.pdf").read_bytes().startswith(b"%PDF")
 
 
+def test_the_figure_plots_every_seed_of_each_row_at_its_x(tmp_path: Path, monkeypatch) -> None:
+    """The points handed to the figure: head.n_ctrl=2's two finished seeds (SR 10, 20) and =4's one (SR 30)."""
+    import dynfly.metrics.figures
+
+    drawn = {}
+
+    def recording(points, **kwargs):
+        drawn.update(points=points, **kwargs)
+        return []
+
+    monkeypatch.setattr(dynfly.metrics.figures, "sensitivity_figure", recording)
+    aggregate(write_sweep(tmp_path, figure=True, key="head.n_ctrl", values=("2", "4")))
+    assert drawn["points"] == {"SR": {2.0: [10.0, 20.0], 4.0: [30.0]}}
+    assert (drawn["x_label"], drawn["split"], drawn["difficulty"]) == ("head.n_ctrl", "test_unseen", "full")
+
+
+def test_the_improvement_row_is_the_difference_of_two_rows_means(tmp_path: Path) -> None:
+    """Of Variant B over Variant A: SR 30 - 15, NE 30 - 45; n is the smaller row's; a side without values, none."""
+    sweep = write_sweep(tmp_path)
+    multirun = OmegaConf.load(sweep / "multirun.yaml")
+    multirun.dynfly_table.tables[0].improvement = {"of": "Variant B", "over": "Variant A"}
+    OmegaConf.save(multirun, sweep / "multirun.yaml")
+    result = aggregate(sweep, figure=False)
+    sr = cell(result, "fake", "Improvement", ("test_unseen", "full", "SR"))
+    ne = cell(result, "fake", "Improvement", ("test_unseen", "full", "NE"))
+    assert (sr.mean, sr.n) == (15.0, 1) and (ne.mean, ne.n) == (-15.0, 1)
+    hard = cell(result, "fake", "Improvement", ("test_unseen", "hard", "SR"))
+    assert hard.n == 0 and math.isnan(hard.mean)
+
+
+def test_rerun_missing_run_runs_each_command_and_returns_the_worst_status(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch
+) -> None:
+    import sys
+
+    import dynfly.aggregate.cli
+
+    ran = []
+
+    def fake_run(command, check):
+        ran.append(command)
+        return type("Done", (), {"returncode": 3 if len(ran) == 1 else 0})()
+
+    monkeypatch.setattr(dynfly.aggregate.cli.subprocess, "run", fake_run)
+    sweep = write_sweep(tmp_path)
+    expected = aggregate(sweep, figure=False).rerun
+    assert main([str(sweep), "--rerun-missing", "--run", "--no-figure"]) == 3
+
+    def without_dir(command: list[str]) -> list[str]:  # the rerun folders' time stamps differ between runs
+        return [o for o in command if not o.startswith("hydra.sweep.dir=")]
+
+    assert [without_dir(c) for c in ran] == [[sys.executable, *without_dir(e)[1:]] for e in expected]
+    out = capsys.readouterr().out
+    assert out.count("+ python -m dynfly.train ") == len(expected) > 0
+
+
 def test_not_a_sweep_dir(tmp_path: Path) -> None:
     with pytest.raises(FileNotFoundError, match=r"multirun\.yaml"):
         aggregate(tmp_path)
