@@ -359,7 +359,13 @@ def test_rerun_missing_run_runs_each_command_and_returns_the_worst_status(
     def without_dir(command: list[str]) -> list[str]:  # the rerun folders' time stamps differ between runs
         return [o for o in command if not o.startswith("hydra.sweep.dir=")]
 
-    assert [without_dir(c) for c in ran] == [[sys.executable, *without_dir(e)[1:]] for e in expected]
+    # each run without the aggregate callback: --run aggregates once, at its end
+    callback = [o for o in expected[0] if "hydra.callbacks.aggregate" in o]
+    assert callback, expected[0]
+    assert [without_dir(c) for c in ran] == [
+        [sys.executable, *[o for o in without_dir(e)[1:] if o not in callback], "~hydra.callbacks.aggregate"]
+        for e in expected
+    ]
     out = capsys.readouterr().out
     assert out.count("+ python -m dynfly.train ") == len(expected) > 0
 

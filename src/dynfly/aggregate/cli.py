@@ -48,6 +48,13 @@ def _parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _without_aggregate_callback(command: list[str]) -> list[str]:
+    """A rerun command that ``--run`` runs itself, without the sweep's aggregate callback: each rerun printed the
+    whole sweep's tables at its end, before the one aggregation ``--run`` ends with."""
+    kept = [o for o in command if not o.lstrip("+").startswith("hydra.callbacks.aggregate")]
+    return [*kept, "~hydra.callbacks.aggregate"] if len(kept) < len(command) else command
+
+
 def _aggregate_and_report(args: argparse.Namespace) -> int:
     result = aggregate(args.sweep_dir, args.out, figure=not args.no_figure, entry=args.entry)
     if not args.rerun_missing:
@@ -61,7 +68,7 @@ def _aggregate_and_report(args: argparse.Namespace) -> int:
             print(shlex.join(command))
         return 0
     worst = 0
-    for command in result.rerun:
+    for command in map(_without_aggregate_callback, result.rerun):
         print("+ " + shlex.join(command), flush=True)
         worst = max(worst, subprocess.run([sys.executable, *command[1:]], check=False).returncode)
     print_aggregate(aggregate(args.sweep_dir, args.out, figure=not args.no_figure, entry=args.entry))
