@@ -3,8 +3,9 @@
 ``python -m dynfly.export_features ckpt_path=run/checkpoints/last.ckpt out=features/ [splits=[train,val]]``
 ``[batch_size=256] [data.source.root=...]``
 
-The checkpoint's stored config gives the front-end and the data source (any other ``key=value`` overrides it,
-e.g. ``data.source.root=/data/openuav``). The output is the format of :mod:`dynfly.data.features`; train on it
+The checkpoint gives the front-end (its weights and settings, as trained) and, from its stored config, the data
+source; ``data.*`` arguments override the latter (e.g. ``data.source.root=/data/openuav``), and any other key is
+an error naming it (a ``front_end.*`` setting would not change the trained front-end). The output is the format of :mod:`dynfly.data.features`; train on it
 with ``data=features data.source.path=<out> front_end=precomputed``.
 """
 
@@ -96,6 +97,12 @@ def main(argv: list[str] | None = None) -> Path:
         ckpt_path, out = str(args.pop("ckpt_path")), str(args.pop("out"))
         splits = split_names(args.pop("splits", None))
         batch_size = count("batch_size", args.pop("batch_size", 256), 1)
+        others = sorted(key for key in args if key != "data")
+        if others:
+            raise ConfigError(
+                f"{', '.join(others)}: not an export_features argument; known: ckpt_path, out, splits, batch_size "
+                "and data.* (the front-end is the checkpoint's, as trained)"
+            )
         layer = MotionLayer.from_checkpoint(ckpt_path, with_front_end=True)
         cfg = OmegaConf.merge(OmegaConf.create(layer.config), args)
         if "data" not in cfg or "source" not in cfg.data:

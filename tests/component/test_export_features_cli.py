@@ -20,6 +20,10 @@ from dynfly.export_features import main, split_names
         ),
         (["ckpt_path=a.ckpt", "out=o", "batch_size=0"], "batch_size=0: expected an integer >= 1"),
         (["ckpt_path={tmp}/absent.ckpt", "out=o"], "ckpt_path='{tmp}/absent.ckpt': no such checkpoint file"),
+        (  # was silently ignored: the front-end is built from the checkpoint, as trained
+            ["ckpt_path=a.ckpt", "out=o", "front_end.context_tokens=true", "seed=3"],
+            "front_end, seed: not an export_features argument; known: ckpt_path, out, splits, batch_size and data.*",
+        ),
     ],
 )
 def test_a_bad_argument_is_one_line(
