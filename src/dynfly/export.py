@@ -37,6 +37,7 @@ import torch
 from omegaconf import OmegaConf
 from torch import Tensor, nn
 
+from dynfly.atomic import atomic_write
 from dynfly.errors import ConfigError
 from dynfly.export_arguments import (
     MIN_OPSET,
@@ -187,24 +188,31 @@ def _write(
         warnings.simplefilter("ignore", torch.jit.TracerWarning)
         # the torch.export-based ONNX exporter needs onnxscript; the TorchScript-based one is chosen on purpose
         warnings.filterwarnings("ignore", message="You are using the legacy TorchScript-based ONNX export")
+        # each format is written to a temporary sibling first: a failed re-export leaves the old file whole
+        extra = {"dynfly.json": json.dumps(meta)}
         if format == "pt2":
             batch = torch.export.Dim("batch")
             exported = torch.export.export(program, inputs, dynamic_shapes=tuple({0: batch} for _ in inputs))
-            torch.export.save(exported, out, extra_files={"dynfly.json": json.dumps(meta)})
+            atomic_write(out, lambda tmp: torch.export.save(exported, tmp, extra_files=extra))
         elif format == "torchscript":
             traced = torch.jit.trace(program, inputs, check_trace=False)
-            torch.jit.save(traced, str(out), _extra_files={"dynfly.json": json.dumps(meta)})
+            atomic_write(out, lambda tmp: torch.jit.save(traced, str(tmp), _extra_files=extra))
         else:
-            torch.onnx.export(
-                program,
-                inputs,
-                str(out),
-                input_names=names,
-                output_names=["waypoints"],
-                dynamic_axes={n: {0: "batch"} for n in [*names, "waypoints"]},
-                opset_version=opset,
-                dynamo=False,
-            )
+            atomic_write(out, lambda tmp: _onnx_export(program, inputs, names, tmp, opset))
+
+
+def _onnx_export(program: nn.Module, inputs: tuple, names: list[str], out: Path, opset: int) -> None:
+    """The TorchScript-based ONNX exporter with a dynamic batch axis on every input and the output."""
+    torch.onnx.export(
+        program,
+        inputs,
+        str(out),
+        input_names=names,
+        output_names=["waypoints"],
+        dynamic_axes={n: {0: "batch"} for n in [*names, "waypoints"]},
+        opset_version=opset,
+        dynamo=False,
+    )
 
 
 def main(argv: list[str] | None = None) -> Path:

@@ -8,6 +8,8 @@ import subprocess
 from pathlib import Path
 from typing import Any
 
+from dynfly.atomic import atomic_write_text
+
 
 def git_revision(where: str | Path | None = None) -> str | None:
     """The commit checked out in the git work tree holding ``where`` (default: the running dynfly's own code,
@@ -57,7 +59,4 @@ def write_metrics(path: str | Path, **fields: Any) -> Path:
     """Write ``metrics.json`` atomically (a partial file is never left behind)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(_clean(fields), indent=2, sort_keys=True))
-    tmp.replace(path)
-    return path
+    return atomic_write_text(path, json.dumps(_clean(fields), indent=2, sort_keys=True))

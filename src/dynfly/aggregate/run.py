@@ -20,6 +20,7 @@ from dynfly.aggregate.jobs import Job, SweepStatus, find_jobs, sweep_status, yam
 from dynfly.aggregate.overrides import expected_jobs
 from dynfly.aggregate.rerun import rerun_commands
 from dynfly.aggregate.tables import build_table, group_jobs, render_figure, table_specs
+from dynfly.atomic import atomic_write_text
 from dynfly.console import print_within_width, wide_console
 from dynfly.errors import ConfigError, MissingFileError
 from dynfly.metrics.tables import ResultTable, to_rich, write_table
@@ -102,7 +103,7 @@ def aggregate(
         written += render_figure(OmegaConf.to_container(figure_spec), groups, out, name)
     rerun = rerun_commands(sweep_dir, multirun, status.incomplete, entry)
     summary = _summary(status, tables, rerun)
-    (out / "summary.json").write_text(json.dumps(summary, indent=2, allow_nan=False))
+    atomic_write_text(out / "summary.json", json.dumps(summary, indent=2, allow_nan=False))
     written.append(out / "summary.json")
     return Aggregate(sweep_dir, status, tables, written, rerun)
 

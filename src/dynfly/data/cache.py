@@ -13,11 +13,12 @@ import hashlib
 import json
 import logging
 import os
-import tempfile
 from collections.abc import Callable, Iterator, Mapping
 from pathlib import Path
 
 import numpy as np
+
+from dynfly.atomic import atomic_write
 
 log = logging.getLogger(__name__)
 
@@ -38,17 +39,6 @@ def file_sha256(path: Path) -> str:
         for chunk in iter(lambda: f.read(1 << 20), b""):
             digest.update(chunk)
     return digest.hexdigest()
-
-
-def _atomic_write(path: Path, write: Callable[[Path], None]) -> None:
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    try:
-        write(Path(tmp))
-        os.replace(tmp, path)
-    finally:
-        with contextlib.suppress(FileNotFoundError):
-            os.unlink(tmp)
 
 
 @contextlib.contextmanager
@@ -119,7 +109,7 @@ class ArrayCache:
             with open(tmp, "wb") as f:
                 np.savez(f, **arrays)
 
-        _atomic_write(self.data_path, write_npz)
+        atomic_write(self.data_path, write_npz)
         manifest = {
             "format": FORMAT_VERSION,
             "config_hash": self.hash,
@@ -129,7 +119,7 @@ class ArrayCache:
                 DATA_FILE: {"bytes": self.data_path.stat().st_size, "sha256": file_sha256(self.data_path)}
             },
         }
-        _atomic_write(self.manifest_path, lambda tmp: tmp.write_text(json.dumps(manifest, indent=2)))
+        atomic_write(self.manifest_path, lambda tmp: tmp.write_text(json.dumps(manifest, indent=2)))
 
     def load_or_build(
         self, build: Callable[[], tuple[Mapping[str, np.ndarray], Mapping]]

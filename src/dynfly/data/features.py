@@ -39,6 +39,7 @@ from safetensors.torch import save_file
 from torch import Tensor
 from torch.utils.data import Dataset
 
+from dynfly.atomic import atomic_write, atomic_write_text
 from dynfly.data import schema
 from dynfly.data.episode import Episode
 from dynfly.data.source import check_split, keep_fraction
@@ -92,6 +93,9 @@ class FeaturesWriter:
     ) -> None:
         self.path = Path(path)
         self.path.mkdir(parents=True, exist_ok=True)
+        # a folder written before is no features folder again until close() writes the new manifest: an export
+        # that stops halfway cannot be read as the old one with some of its shards replaced
+        (self.path / MANIFEST).unlink(missing_ok=True)
         self.horizon, self.shard_size, self.info = int(horizon), int(shard_size), dict(info or {})
         self.context_shape: list[int] | None = None
         self._buffers: dict[str, list[dict[str, Tensor]]] = {}
@@ -133,7 +137,7 @@ class FeaturesWriter:
             "split": split,
             "episode_ids": json.dumps(self._ids[split].names if split in self._ids else []),
         }
-        save_file(tensors, str(self.path / name), metadata=meta)
+        atomic_write(self.path / name, lambda tmp: save_file(tensors, str(tmp), metadata=meta))
         self._shards.setdefault(split, []).append(name)
 
     def close(self) -> Path:
@@ -148,7 +152,7 @@ class FeaturesWriter:
             "splits": self._shards,
             "info": self.info,
         }
-        (self.path / MANIFEST).write_text(json.dumps(manifest, indent=2))
+        atomic_write_text(self.path / MANIFEST, json.dumps(manifest, indent=2))
         return self.path
 
 

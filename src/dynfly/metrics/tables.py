@@ -17,6 +17,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
+from dynfly.atomic import atomic_write, atomic_write_text
 from dynfly.metrics.names import DIFFICULTY_LABELS, QUALITY_METRICS, SPLIT_LABELS, arrow, lower_is_better
 
 Column = tuple[str, str, str]  # (split, difficulty, metric)
@@ -274,8 +275,9 @@ def write_table(table: ResultTable, directory: Path) -> dict[str, Path]:
         "csv": directory / f"{table.key}.csv",
         "long_csv": directory / f"{table.key}.long.csv",
     }
-    paths["markdown"].write_text(to_markdown(table))
-    paths["latex"].write_text(to_latex(table))
-    write_csv(table, paths["csv"])
-    write_long_csv(table, paths["long_csv"])
+    # each through a temporary sibling: tables rebuilt while a sweep's reruns land are never read half written
+    atomic_write_text(paths["markdown"], to_markdown(table))
+    atomic_write_text(paths["latex"], to_latex(table))
+    atomic_write(paths["csv"], lambda tmp: write_csv(table, tmp))
+    atomic_write(paths["long_csv"], lambda tmp: write_long_csv(table, tmp))
     return paths
