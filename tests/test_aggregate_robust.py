@@ -209,3 +209,22 @@ def test_a_misspelt_table_name_is_one_line(tmp_path: Path, field: str, value, me
     OmegaConf.save(multirun, sweep / "multirun.yaml")
     with pytest.raises(ConfigError, match=message):
         aggregate(sweep, figure=False)
+
+
+def test_finished_jobs_without_a_closed_loop_are_named(tmp_path: Path) -> None:
+    """A sweep on data=openuav / features (or closed_loop=false) finished every job and printed empty tables,
+    saying nothing; now the jobs without closed-loop results are counted, and pointed to their open-loop test."""
+    sweep = write_sweep(tmp_path)
+    for metrics in sweep.glob("*/metrics.json"):
+        result = json.loads(metrics.read_text())
+        if result.get("status") == "ok":
+            result["closed_loop"] = {}
+            result["open_loop_test"] = {"test_seen": {"n": 4, "ADE": 1.0, "FDE": 2.0}}
+            metrics.write_text(json.dumps(result))
+    aggregated = aggregate(sweep, figure=False)
+    text = printed(aggregated)
+    assert "no closed-loop results in 3 of the finished jobs" in text and "open_loop_test" in text
+    summary = json.loads((sweep / "tables" / "summary.json").read_text())
+    assert len(summary["without_closed_loop"]) == summary["finished"] == 3
+    (tmp_path / "ok").mkdir()
+    assert "no closed-loop results" not in printed(aggregate(write_sweep(tmp_path / "ok"), figure=False))

@@ -108,6 +108,11 @@ def aggregate(
     return Aggregate(sweep_dir, status, tables, written, rerun)
 
 
+def without_closed_loop(jobs: Sequence[Job]) -> list[Job]:
+    """The finished ``jobs`` whose results hold no closed-loop report (the tables read nothing from them)."""
+    return [j for j in jobs if not (j.result or {}).get("closed_loop")]
+
+
 def _dataset_name(multirun: DictConfig, config: DictConfig | None, jobs: Sequence[Job]) -> str:
     """The sweep table's ``dataset``, else the sweep's ``data`` choice, else the one its jobs report (an
     ``evaluate`` sweep's checkpoints), else "unknown data"."""
@@ -126,6 +131,7 @@ def _summary(status: SweepStatus, tables: Sequence[ResultTable], rerun: list[lis
     return {
         "expected": None if status.expected is None else len(status.expected),
         "finished": len(status.done),
+        "without_closed_loop": [str(j.path) for j in without_closed_loop(list(status.done.values()))],
         "missing": [list(o) for o in status.missing],
         "failed": [
             {"overrides": list(j.overrides), "path": str(j.path), "reason": j.status} for j in status.failed
@@ -181,6 +187,14 @@ def print_aggregate(result: Aggregate, console: Any = None) -> None:
         )
     for job in status.duplicates:
         console.print(f"  [dim]superseded by a later run[/dim] {job.path}")
+    open_loop_only = without_closed_loop(list(status.done.values()))
+    if open_loop_only:
+        console.print(
+            f"  [yellow]no closed-loop results[/yellow] in {len(open_loop_only)} of the finished jobs (a source "
+            "without a world, e.g. data=openuav or data=features, or closed_loop=false): their table cells are "
+            "empty; their open-loop test (ADE / FDE per split) is `open_loop_test` in each job's metrics.json",
+            highlight=False,
+        )
     if result.rerun:
         complete = f"python -m dynfly.aggregate {shlex.quote(str(result.sweep_dir))} --rerun-missing --run"
         console.print(
