@@ -96,6 +96,32 @@ def test_a_plugin_option_shadowed_in_an_unlisted_group_fails_the_check(capsys: p
     )
 
 
+def test_a_module_two_plugins_provide_or_an_installed_one_shadows_fails_the_check(
+    capsys: pytest.CaptureFixture,
+) -> None:
+    """Only the first of two plugins' same-named modules is ever imported; a plugin module named like an installed
+    one (``json``) is never imported at all (plugin folders are appended to sys.path)."""
+    module = unique("dup_mod")
+    first = write_plugin(
+        Path.cwd() / "plugins", "one", module, GOOD_HEAD, {"head/one.yaml": head_yaml(f"{module}.ToyHead")}
+    )
+    second = write_plugin(
+        Path.cwd() / "plugins", "two", module, GOOD_HEAD, {"head/two.yaml": head_yaml(f"{module}.ToyHead")}
+    )
+    write_plugin(
+        Path.cwd() / "plugins", "jsonish", "json", GOOD_HEAD, {"head/jsonish.yaml": head_yaml("json.ToyHead")}
+    )
+    found = problems_of_check(capsys)
+    assert any(
+        f"module '{module}' is provided by several plugins (plugin 'one' (plugins folder: {first}), plugin 'two' "
+        f"(plugins folder: {second})): only the first is imported" in line
+        for line in found
+    ), found
+    assert any(
+        line.startswith("plugin 'jsonish'") and "its module 'json' is shadowed by" in line for line in found
+    )
+
+
 def test_a_plugin_with_an_empty_conf_provides_nothing(capsys: pytest.CaptureFixture) -> None:
     plugin = write_plugin(Path.cwd() / "plugins", "empty", unique("empty"), GOOD_HEAD, {})
     (plugin / "conf").mkdir()

@@ -189,3 +189,43 @@ def test_origin_of_tells_built_in_plugin_and_other_code(
     assert origin_of("dynfly.heads.MLPHead") == "built-in"
     assert origin_of("json.JSONDecoder").startswith("module 'json', file ")
     assert module not in __import__("sys").modules  # origin_of only locates, it imports nothing
+
+
+class _NoForward(torch.nn.Module):
+    context_dim = 8
+
+
+def _front_ends():
+    from dynfly.front_ends.base import FrontEnd
+
+    class NoForward(FrontEnd):
+        context_dim = 8
+
+    class ZeroWidth(FrontEnd):
+        context_dim = 0
+
+        def forward(self, batch):  # pragma: no cover - never called
+            raise AssertionError
+
+    class Good(FrontEnd):
+        context_dim = 8
+
+        def forward(self, batch):  # pragma: no cover - never called
+            raise AssertionError
+
+    return NoForward(), ZeroWidth(), Good()
+
+
+def test_the_front_end_contract_names_what_a_plugin_front_end_lacks() -> None:
+    from dynfly.plugins.validation import check_front_end
+
+    no_forward, zero_width, good = _front_ends()
+    with pytest.raises(
+        PluginError, match=r"^origin: _NoForward is not a dynfly\.front_ends\.base\.FrontEnd subclass"
+    ):
+        check_front_end(_NoForward(), "origin")
+    with pytest.raises(PluginError, match=r"NoForward does not implement forward\(batch\) -> Intent"):
+        check_front_end(no_forward, "origin")
+    with pytest.raises(PluginError, match=r"ZeroWidth\.context_dim = 0; expected a positive int"):
+        check_front_end(zero_width, "origin")
+    check_front_end(good, "origin")  # passes
