@@ -538,3 +538,37 @@ def test_a_list_valued_row_selector_matches_the_override_hydra_writes() -> None:
     assert value_string([True, None, 0.25]) == "[true,null,0.25]"
     ((_, selector),) = _row_specs({"two splits": {"eval.splits": ["test_seen", "unseen_map"]}})
     assert _matches(("eval.splits=[test_seen,unseen_map]", "head=mlp"), selector)
+
+
+def _with_rows(tmp_path: Path, rows: dict) -> Path:
+    sweep = write_sweep(tmp_path)
+    multirun = OmegaConf.load(sweep / "multirun.yaml")
+    multirun.dynfly_table.rows = rows
+    OmegaConf.save(multirun, sweep / "multirun.yaml")
+    return sweep
+
+
+def test_the_most_specific_row_takes_the_jobs(tmp_path: Path) -> None:
+    """Overlapping row selectors: the one naming more overrides wins; the other row stays, empty."""
+    rows = {"A": {"+experiment": "a"}, "A fast": {"+experiment": "a", "debug": "fast"}}
+    result = aggregate(_with_rows(tmp_path, rows), figure=False)
+    assert cell(result, "fake", "A fast", ("test_unseen", "full", "SR")).n == 2  # seeds 0 and 1 of a
+    assert cell(result, "fake", "A", ("test_unseen", "full", "SR")).n == 0
+
+
+def test_a_row_matching_several_variants_names_each_by_what_tells_them_apart(tmp_path: Path) -> None:
+    result = aggregate(_with_rows(tmp_path, {"X": {"debug": "fast"}}), figure=False)
+    labels = [r.label for b in result.tables[0].blocks for r in b.rows if not b.title.startswith("Published")]
+    assert "X [+experiment=a]" in labels and "X [+experiment=b]" in labels
+    assert cell(result, "fake", "X [+experiment=a]", ("test_unseen", "full", "SR")).mean == 15.0
+
+
+def test_published_numbers_stand_only_under_the_split_the_paper_reports(tmp_path: Path) -> None:
+    """The component ablation is published for Test Unseen: its MLP Head SR there (23.69), nothing under Test Seen."""
+    sweep = write_sweep(tmp_path)
+    multirun = OmegaConf.load(sweep / "multirun.yaml")
+    multirun.dynfly_table.tables[0].splits = ["test_seen", "test_unseen"]
+    OmegaConf.save(multirun, sweep / "multirun.yaml")
+    result = aggregate(sweep, figure=False)
+    assert cell(result, "fake", "MLP Head", ("test_unseen", "full", "SR")).mean == pytest.approx(23.69)
+    assert math.isnan(cell(result, "fake", "MLP Head", ("test_seen", "full", "SR")).mean)
