@@ -154,3 +154,29 @@ def test_a_plugin_flow_heads_noise_is_an_input_of_its_file():
         ConfigError, match=r"the FlowHead has a sampler \(steps\) but declares no noise_shape"
     ):
         export_mod.noise_shape(FlowHead())
+
+
+def test_a_token_front_ends_checkpoint_exports_with_its_token_count(tmp_path):
+    """Without tokens=, the file's context is the checkpoint's front-end's [B, M, D] (here M = 4, D = 16): it
+    matches eager generation on tokens, at another batch size."""
+    path, _ = make_checkpoint(
+        tmp_path / "tokens.ckpt",
+        [*DATA, "front_end=longfly", "front_end.context_tokens=true", "head=spline_dit", "loss=dyn"],
+    )
+    out = export_mod.main([f"ckpt_path={path}", f"out={tmp_path / 'm.pt2'}", "steps=2"])
+    layer = MotionLayer.from_checkpoint(path)
+    g = torch.Generator().manual_seed(5)
+    context, target, noise = (
+        torch.randn(3, 4, 16, generator=g),
+        torch.randn(3, 3, generator=g),
+        torch.randn(3, 8, 3, generator=g),
+    )
+    extra = {"dynfly.json": ""}
+    program = torch.export.load(out, extra_files=extra).module()
+    torch.testing.assert_close(
+        program(context, target, noise),
+        layer.generate(context, target, steps=2, noise=noise),
+        atol=1e-5,
+        rtol=1e-4,
+    )
+    assert json.loads(extra["dynfly.json"])["inputs"]["context"] == ["B", 4, 16]
