@@ -228,3 +228,41 @@ def test_finished_jobs_without_a_closed_loop_are_named(tmp_path: Path) -> None:
     assert len(summary["without_closed_loop"]) == summary["finished"] == 3
     (tmp_path / "ok").mkdir()
     assert "no closed-loop results" not in printed(aggregate(write_sweep(tmp_path / "ok"), figure=False))
+
+
+def test_a_sweep_of_open_loop_tests_alone_tabulates_them(tmp_path: Path) -> None:
+    """Jobs on a source without a world (data=openuav / features) report `open_loop_test` alone: a sweep without
+    a dynfly_table block gets its splits, the Full level and ADE / FDE / SmoothMean / TurnMean, seeds pooled."""
+    sweep = write_sweep(tmp_path, with_table=False)
+    for metrics in sweep.glob("*/metrics.json"):
+        result = json.loads(metrics.read_text())
+        if result.get("status") == "ok":
+            ade = float(result["seed"]) + (
+                1.0 if "+experiment=a" in (metrics.parent / ".hydra" / "overrides.yaml").read_text() else 5.0
+            )
+            result["closed_loop"] = {}
+            result["open_loop_test"] = {
+                "test_seen": {"n": 8, "ADE": ade, "FDE": 2 * ade, "SmoothMean": 0.1, "TurnMean": 0.2},
+                "unseen_map": {
+                    "n": 8,
+                    "ADE": ade + 1,
+                    "FDE": 2 * ade + 2,
+                    "SmoothMean": 0.3,
+                    "TurnMean": 0.4,
+                },
+            }
+            metrics.write_text(json.dumps(result))
+    result = aggregate(sweep, figure=False)
+    (table,) = result.tables
+    assert table.columns == [
+        (split, "full", metric)
+        for split in ("test_seen", "unseen_map")
+        for metric in ("ADE", "FDE", "SmoothMean", "TurnMean")
+    ]
+    a = cell(result, table.key, "+experiment=a", ("test_seen", "full", "ADE"))
+    assert (a.mean, a.n) == (1.5, 2)  # seeds 0 and 1: ADE 1 and 2
+    b = cell(result, table.key, "+experiment=b", ("unseen_map", "full", "FDE"))
+    assert (b.mean, b.n) == (12.0, 1)  # seed 0: 2 * 5 + 2
+    assert (
+        a.best and not cell(result, table.key, "+experiment=b", ("test_seen", "full", "ADE")).best
+    )  # lower wins

@@ -191,8 +191,9 @@ def print_aggregate(result: Aggregate, console: Any = None) -> None:
     if open_loop_only:
         console.print(
             f"  [yellow]no closed-loop results[/yellow] in {len(open_loop_only)} of the finished jobs (a source "
-            "without a world, e.g. data=openuav or data=features, or closed_loop=false): their table cells are "
-            "empty; their open-loop test (ADE / FDE per split) is `open_loop_test` in each job's metrics.json",
+            "without a world, e.g. data=openuav or data=features, or closed_loop=false): their closed-loop cells "
+            "are empty; their open-loop test (`open_loop_test` in metrics.json) fills the Full ADE / FDE / "
+            "SmoothMean / TurnMean cells, the default columns of a sweep of such jobs",
             highlight=False,
         )
     if result.rerun:

@@ -13,7 +13,13 @@ from omegaconf import DictConfig, OmegaConf
 from dynfly.aggregate.jobs import Job, SweepStatus
 from dynfly.aggregate.overrides import Overrides, same_value, split_override, value_string, without_seed
 from dynfly.errors import ConfigError
-from dynfly.metrics.names import CLOSED_LOOP_METRICS, DIFFICULTIES, NAVIGATION_METRICS, REPORT_SPLITS
+from dynfly.metrics.names import (
+    CLOSED_LOOP_METRICS,
+    DIFFICULTIES,
+    NAVIGATION_METRICS,
+    OPEN_LOOP_METRICS,
+    REPORT_SPLITS,
+)
 from dynfly.metrics.tables import Block, Cell, ResultTable, Row
 from dynfly.paper_tables import PUBLISHED_SOURCE, paper_table
 
@@ -82,15 +88,21 @@ def group_jobs(status: SweepStatus, row_spec: DictConfig | dict | None) -> list[
 
 def _value(job: Job, split: str, level: str, metric: str) -> float | None:
     """The job's metric, None where absent or NaN (a finished job's values are numbers: ``jobs.bad_metric`` fails
-    the job at load otherwise)."""
+    the job at load otherwise). A job without that closed-loop value gives its open-loop test's for the Full level
+    (a source without a world: ``open_loop_test.<split>.<metric>``, over every sample of the split)."""
     try:
         value = job.result["closed_loop"][split][level][metric]  # type: ignore[index]
     except (KeyError, TypeError):
-        return None
+        value = _open_loop_value(job, split, metric) if level == "full" else None
     if value is None:
         return None
     value = float(value)
     return None if math.isnan(value) else value
+
+
+def _open_loop_value(job: Job, split: str, metric: str) -> float | None:
+    value = ((job.result or {}).get("open_loop_test") or {}).get(split, {}).get(metric)
+    return value if isinstance(value, int | float) and not isinstance(value, bool) else None
 
 
 def measured_cell(jobs: Sequence[Job], column: tuple[str, str, str]) -> tuple[Cell, list[float]]:
@@ -108,8 +120,10 @@ TABLE_KEYS = frozenset({"name", "dataset", "rows", "tables", "figure"})
 TABLE_SPEC_KEYS = frozenset({"key", "title", "paper", "splits", "difficulties", "metrics", "improvement"})
 FIGURE_KEYS = frozenset({"x", "title", "split", "difficulty", "metrics"})
 IMPROVEMENT_KEYS = frozenset({"label", "of", "over"})
-#: the metrics a table's columns may hold: every metric of a job's closed-loop report
-TABLE_METRICS: tuple[str, ...] = CLOSED_LOOP_METRICS
+#: the metrics a table's columns may hold: every metric of a job's closed-loop report and of its open-loop test
+TABLE_METRICS: tuple[str, ...] = CLOSED_LOOP_METRICS + OPEN_LOOP_METRICS
+#: the default columns of a sweep whose jobs ran an open-loop test alone (a source without a world)
+OPEN_LOOP_TABLE_METRICS: tuple[str, ...] = (*OPEN_LOOP_METRICS, "SmoothMean", "TurnMean")
 
 
 def _check_keys(where: str, block: object, known: frozenset[str]) -> None:
@@ -169,9 +183,16 @@ def table_specs(config: DictConfig | None, jobs: Sequence[Job]) -> list[dict]:
         raise ConfigError(f"dynfly_table.tables must be a list of tables, got {specs!r}")
     name = table_cfg.get("name") or "results"
     found = {s for j in jobs if j.ok for s in j.result["closed_loop"]}  # type: ignore[index]
+    # jobs on a source without a world (data=openuav, features) report an open-loop test alone: their tables
+    # default to its metrics, at the one level it has
+    open_loop_only = not found and any((j.result or {}).get("open_loop_test") for j in jobs if j.ok)
+    if open_loop_only:
+        found = {s for j in jobs if j.ok for s in (j.result or {}).get("open_loop_test") or {}}
     present = [s for s in REPORT_SPLITS if s in found] + sorted(found - set(REPORT_SPLITS))
     if not present:  # no finished job (all failed): the report's splits as empty cells, the rows still listed
         present = list(REPORT_SPLITS)
+    default_levels = ["full"] if open_loop_only else list(DIFFICULTIES)
+    default_metrics = OPEN_LOOP_TABLE_METRICS if open_loop_only else NAVIGATION_METRICS
     out = []
     for i, spec in enumerate(specs):
         _check_table_spec(
@@ -184,8 +205,8 @@ def table_specs(config: DictConfig | None, jobs: Sequence[Job]) -> list[dict]:
                 "title": spec.get("title") or key,
                 "paper": spec.get("paper"),
                 "splits": list(spec.get("splits") or present),
-                "difficulties": list(spec.get("difficulties") or DIFFICULTIES),
-                "metrics": list(spec.get("metrics") or NAVIGATION_METRICS),
+                "difficulties": list(spec.get("difficulties") or default_levels),
+                "metrics": list(spec.get("metrics") or default_metrics),
                 "improvement": spec.get("improvement"),
             }
         )
