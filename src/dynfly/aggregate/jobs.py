@@ -66,7 +66,8 @@ def read_overrides(path: Path) -> Overrides:
         raise _BadJobFile(f"{file}: not an override list: {' '.join(str(error).split())}") from None
 
 
-def _is_number(value: object) -> bool:
+def is_number(value: object) -> bool:
+    """A JSON number or null (``True`` is an ``int`` to Python, not a metric value)."""
     return value is None or (isinstance(value, int | float) and not isinstance(value, bool))
 
 
@@ -80,7 +81,7 @@ def bad_metric(closed_loop: dict) -> str | None:
             if not isinstance(metrics, dict):
                 return f"closed_loop.{split}.{level} = {metrics!r} is not a mapping of metrics"
             for metric, value in metrics.items():
-                if not _is_number(value):
+                if not is_number(value):
                     return f"closed_loop.{split}.{level}.{metric} = {value!r} is not a number"
     return None
 
@@ -149,12 +150,9 @@ class SweepStatus:
 
     @property
     def incomplete(self) -> list[Overrides]:
-        """Expected jobs without a finished run (never run, or failed), in sweep order."""
-        return self.missing + [
-            j.overrides
-            for j in self.failed
-            if j.overrides_known and (self.expected is None or j.overrides in self.expected)
-        ]
+        """Expected jobs without a finished run (never run, or failed), in sweep order (every failed job with
+        readable overrides is an expected one: :func:`sweep_status` leaves the foreign folders out)."""
+        return self.missing + [j.overrides for j in self.failed if j.overrides_known]
 
     @property
     def jobs(self) -> list[Job]:

@@ -10,7 +10,7 @@ from pathlib import Path
 
 from omegaconf import DictConfig, OmegaConf
 
-from dynfly.aggregate.jobs import Job, SweepStatus
+from dynfly.aggregate.jobs import Job, SweepStatus, is_number
 from dynfly.aggregate.overrides import Overrides, same_value, split_override, value_string, without_seed
 from dynfly.errors import ConfigError
 from dynfly.metrics.names import (
@@ -102,7 +102,7 @@ def _value(job: Job, split: str, level: str, metric: str) -> float | None:
 
 def _open_loop_value(job: Job, split: str, metric: str) -> float | None:
     value = ((job.result or {}).get("open_loop_test") or {}).get(split, {}).get(metric)
-    return value if isinstance(value, int | float) and not isinstance(value, bool) else None
+    return value if is_number(value) else None
 
 
 def measured_cell(jobs: Sequence[Job], column: tuple[str, str, str]) -> tuple[Cell, list[float]]:
@@ -188,16 +188,15 @@ def table_specs(config: DictConfig | None, jobs: Sequence[Job]) -> list[dict]:
     open_loop_only = not found and any((j.result or {}).get("open_loop_test") for j in jobs if j.ok)
     if open_loop_only:
         found = {s for j in jobs if j.ok for s in (j.result or {}).get("open_loop_test") or {}}
-    present = [s for s in REPORT_SPLITS if s in found] + sorted(found - set(REPORT_SPLITS))
+    others = sorted(found - set(REPORT_SPLITS))  # splits of the jobs' own beyond the report's
+    present = [s for s in REPORT_SPLITS if s in found] + others
     if not present:  # no finished job (all failed): the report's splits as empty cells, the rows still listed
         present = list(REPORT_SPLITS)
     default_levels = ["full"] if open_loop_only else list(DIFFICULTIES)
     default_metrics = OPEN_LOOP_TABLE_METRICS if open_loop_only else NAVIGATION_METRICS
     out = []
     for i, spec in enumerate(specs):
-        _check_table_spec(
-            f"dynfly_table.tables[{i}]", spec, [*REPORT_SPLITS, *sorted(found - set(REPORT_SPLITS))]
-        )
+        _check_table_spec(f"dynfly_table.tables[{i}]", spec, [*REPORT_SPLITS, *others])
         key = spec.get("key") or (name if len(specs) == 1 else f"{name}_{i}")
         out.append(
             {
