@@ -5,8 +5,8 @@
 
 The checkpoint gives the front-end (its weights and settings, as trained) and, from its stored config, the data
 source; ``data.*`` arguments override the latter (e.g. ``data.source.root=/data/openuav``), and any other key is
-an error naming it (a ``front_end.*`` setting would not change the trained front-end). The output is the format of :mod:`dynfly.data.features`; train on it
-with ``data=features data.source.path=<out> front_end=precomputed``.
+an error naming it (a ``front_end.*`` setting would not change the trained front-end). The output is the format
+of :mod:`dynfly.data.features`; train on it with ``data=features data.source.path=<out> front_end=precomputed``.
 """
 
 from __future__ import annotations

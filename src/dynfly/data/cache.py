@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from dynfly.atomic import atomic_write
+from dynfly.atomic import atomic_write, atomic_write_text
 
 log = logging.getLogger(__name__)
 
@@ -119,7 +119,7 @@ class ArrayCache:
                 DATA_FILE: {"bytes": self.data_path.stat().st_size, "sha256": file_sha256(self.data_path)}
             },
         }
-        atomic_write(self.manifest_path, lambda tmp: tmp.write_text(json.dumps(manifest, indent=2)))
+        atomic_write_text(self.manifest_path, json.dumps(manifest, indent=2))
 
     def load_or_build(
         self, build: Callable[[], tuple[Mapping[str, np.ndarray], Mapping]]

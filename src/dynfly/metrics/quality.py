@@ -86,9 +86,14 @@ def distinct_points(points: torch.Tensor) -> torch.Tensor:
     return 1 + (~(steps <= REPEAT_TOL)).sum(1)
 
 
+def _flown(log: EpisodeLog) -> np.ndarray:
+    """``log.flown`` as ``[N, 3]`` points, an error naming the episode when they are not."""
+    return as_points(log.flown, f"EpisodeLog {log.episode_id!r}: flown")
+
+
 def quality_values(logs: Sequence[EpisodeLog]) -> dict[str, np.ndarray]:
     """Per-episode quality of each log's ``flown`` path -> ``{metric: [E] float64}`` (NaN where undefined)."""
-    rows = [path_quality(as_points(log.flown, f"EpisodeLog {log.episode_id!r}: flown")) for log in logs]
+    rows = [path_quality(_flown(log)) for log in logs]
     return {name: np.array([r[name] for r in rows], dtype=np.float64) for name in QUALITY_METRICS}
 
 
@@ -117,11 +122,6 @@ class TrajectoryQuality(EpisodeMean):
             return
         if isinstance(paths, torch.Tensor | np.ndarray) and paths.ndim == 2:  # one path [N, 3]
             paths = [paths]
-        rows = [
-            path_quality(as_points(p.flown, f"EpisodeLog {p.episode_id!r}: flown"), self.eps)
-            if isinstance(p, EpisodeLog)
-            else path_quality(p, self.eps)
-            for p in paths
-        ]
+        rows = [path_quality(_flown(p) if isinstance(p, EpisodeLog) else p, self.eps) for p in paths]
         rows = [r for r in rows if not np.isnan(r["SmoothMean"])]
         self.accumulate({name: sum(r[name] for r in rows) for name in QUALITY_METRICS}, len(rows))
