@@ -53,12 +53,42 @@ def test_ade_and_fde_of_a_known_offset_on_every_split(tree, caplog) -> None:
 
     with caplog.at_level("WARNING"):
         result = open_loop_test(shifted, data, ["test_seen", "unseen_map", "unseen_object"])
-    assert set(result) == {"test_seen", "unseen_map"}  # no unseen_object episode: skipped, and said so
-    assert result["test_seen"]["n"] == 5 and result["unseen_map"]["n"] == 4
+    # no unseen_object episode: skipped, and said so; test_unseen pools the unseen splits tested
+    assert set(result) == {"test_seen", "unseen_map", "test_unseen"}
+    assert result["test_seen"]["n"] == 5 and result["unseen_map"]["n"] == result["test_unseen"]["n"] == 4
     for split in result.values():
         assert math.isclose(split["ADE"], 5.0, rel_tol=1e-6) and math.isclose(split["FDE"], 5.0, rel_tol=1e-6)
         assert math.isclose(split["SmoothMean"], 0.0, abs_tol=1e-6)  # the straight expert paths, shifted
     assert any("split unseen_object skipped" in r.getMessage() for r in caplog.records)
+
+
+def test_test_unseen_pools_the_samples_of_both_unseen_splits(tree) -> None:
+    """As the closed-loop report's Test Unseen: every metric is the mean over the samples of unseen_map and
+    unseen_object together, so the split with more samples weighs more (here 4 at 1 m / step and 2 at 3 m / step:
+    ADE and FDE differ per split; the pooled value is their sample-weighted mean, not the mean of the two)."""
+    other = write_episode(
+        tree,
+        "NewYorkCity",
+        "c",
+        *straight(31, np.array([0, 0, -5.0]), np.array([3.0, 0, 0]), [0, 0, 0, 1]),
+        [90, 0, -5],
+    )
+    unseen = json.loads((tree / "unseen_valset.json").read_text())
+    unseen += [{"json": str(other), "frame": f} for f in range(2)]
+    (tree / "unseen_valset.json").write_text(json.dumps(unseen))
+    data = DynflyDataModule(OpenUAVSource(tree, val_holdout=0.0), horizon=7, history=4, batch_size=3)
+
+    def hover(batch: dict[str, torch.Tensor]) -> torch.Tensor:  # stays where it is: off by the expert's path
+        return torch.zeros_like(batch[schema.WAYPOINTS].float())
+
+    result = open_loop_test(hover, data, ["unseen_map", "unseen_object"])
+    by_map, by_object, pooled = result["unseen_map"], result["unseen_object"], result["test_unseen"]
+    assert (by_map["n"], by_object["n"], pooled["n"]) == (4, 2, 6)
+    for metric in ("ADE", "FDE"):
+        assert not math.isclose(by_map[metric], by_object[metric])
+        assert math.isclose(pooled[metric], (4 * by_map[metric] + 2 * by_object[metric]) / 6, rel_tol=1e-9)
+    assert math.isclose(by_map["FDE"], 7.0, rel_tol=1e-6)  # horizon 7 at 1 m / step
+    assert math.isclose(by_object["FDE"], 21.0, rel_tol=1e-6)  # and at 3 m / step
 
 
 def test_train_records_the_open_loop_test_where_there_is_no_world(tree, tmp_path) -> None:
@@ -76,7 +106,7 @@ def test_train_records_the_open_loop_test_where_there_is_no_world(tree, tmp_path
         world = OpenUAVSource(tree).world()
     assert world is None and metrics["closed_loop"] == {}
     test = metrics["open_loop_test"]
-    assert set(test) == {"test_seen", "unseen_map"} and test["test_seen"]["n"] == 5
+    assert set(test) == {"test_seen", "unseen_map", "test_unseen"} and test["test_seen"]["n"] == 5
     assert all(math.isfinite(split["ADE"]) and split["ADE"] > 0 for split in test.values())
     assert json.loads((tmp_path / "run" / "metrics.json").read_text())["open_loop_test"] == test
     assert open_loop_test_without_world(None, None, cfg.eval) == {}  # the expert flies nothing to test
