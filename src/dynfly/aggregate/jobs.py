@@ -78,11 +78,31 @@ def bad_metric(closed_loop: dict) -> str | None:
         if not isinstance(levels, dict):
             return f"closed_loop.{split} = {levels!r} is not a mapping of difficulties"
         for level, metrics in levels.items():
-            if not isinstance(metrics, dict):
-                return f"closed_loop.{split}.{level} = {metrics!r} is not a mapping of metrics"
-            for metric, value in metrics.items():
-                if not is_number(value):
-                    return f"closed_loop.{split}.{level}.{metric} = {value!r} is not a number"
+            problem = _bad_values(f"closed_loop.{split}.{level}", metrics)
+            if problem:
+                return problem
+    return None
+
+
+def bad_open_loop(open_loop_test: object) -> str | None:
+    """The first ``open_loop_test.<split>.<metric>`` that is not a number (or null / NaN) or not laid out as
+    ``{split: {metric: value}}`` (what :func:`dynfly.open_loop_test.open_loop_test` writes); None when all are."""
+    if not isinstance(open_loop_test, dict):
+        return f"open_loop_test = {open_loop_test!r} is not a mapping of splits"
+    for split, metrics in open_loop_test.items():
+        problem = _bad_values(f"open_loop_test.{split}", metrics)
+        if problem:
+            return problem
+    return None
+
+
+def _bad_values(where: str, metrics: object) -> str | None:
+    """``where = metrics is not a mapping of metrics``, or the first of its values that is not a number."""
+    if not isinstance(metrics, dict):
+        return f"{where} = {metrics!r} is not a mapping of metrics"
+    for metric, value in metrics.items():
+        if not is_number(value):
+            return f"{where}.{metric} = {value!r} is not a number"
     return None
 
 
@@ -111,6 +131,8 @@ def load_job(path: Path) -> Job:
     if not isinstance(result.get("closed_loop"), dict):
         return Job(path, overrides, result, f"{METRICS_FILE} has no 'closed_loop' block")
     problem = bad_metric(result["closed_loop"])
+    if problem is None and "open_loop_test" in result:
+        problem = bad_open_loop(result["open_loop_test"])
     if problem:
         return Job(path, overrides, result, f"{metrics_path}: {problem}")
     return Job(path, overrides, result, "ok")

@@ -7,7 +7,7 @@ import math
 import os
 import shlex
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -19,7 +19,7 @@ from rich.markup import escape
 from dynfly.aggregate.jobs import Job, SweepStatus, find_jobs, sweep_status, yaml_problem
 from dynfly.aggregate.overrides import expected_jobs
 from dynfly.aggregate.rerun import rerun_commands
-from dynfly.aggregate.tables import build_table, group_jobs, render_figure, table_specs
+from dynfly.aggregate.tables import build_table, figure_spec, group_jobs, render_figure, table_specs
 from dynfly.atomic import atomic_write_text
 from dynfly.console import print_within_width, wide_console
 from dynfly.errors import ConfigError, MissingFileError
@@ -33,6 +33,8 @@ class Aggregate:
     tables: list[ResultTable]
     written: list[Path]
     rerun: list[list[str]]
+    #: what the tables and the figure show in place of what the sweep file named
+    notes: list[str] = field(default_factory=list)
 
 
 #: the keys of multirun.yaml the aggregation reads (Hydra always writes them)
@@ -93,19 +95,22 @@ def aggregate(
     config = multirun.get("dynfly_table")
     groups = group_jobs(status, config.get("rows") if config is not None else None)
     dataset = _dataset_name(multirun, config, jobs)
-    tables = [build_table(spec, groups, dataset) for spec in table_specs(config, jobs)]
+    specs = table_specs(config, jobs)
+    tables = [build_table(spec, groups, dataset) for spec in specs]
+    notes = [spec["note"] for spec in specs if spec["note"]]
     written: list[Path] = []
     for table in tables:
         written += write_table(table, out).values()
-    figure_spec = config.get("figure") if config is not None else None
-    if figure and figure_spec:
+    figure_block, figure_note = figure_spec(config, jobs)
+    if figure and figure_block:
+        notes += [figure_note] if figure_note else []
         name = f"{config.get('name') or 'results'}_sensitivity"
-        written += render_figure(OmegaConf.to_container(figure_spec), groups, out, name)
+        written += render_figure(figure_block, groups, out, name)
     rerun = rerun_commands(sweep_dir, multirun, status.incomplete, entry)
-    summary = _summary(status, tables, rerun)
+    summary = {**_summary(status, tables, rerun), "notes": notes}
     atomic_write_text(out / "summary.json", json.dumps(summary, indent=2, allow_nan=False))
     written.append(out / "summary.json")
-    return Aggregate(sweep_dir, status, tables, written, rerun)
+    return Aggregate(sweep_dir, status, tables, written, rerun, notes)
 
 
 def without_closed_loop(jobs: Sequence[Job]) -> list[Job]:
@@ -187,15 +192,22 @@ def print_aggregate(result: Aggregate, console: Any = None) -> None:
         )
     for job in status.duplicates:
         console.print(f"  [dim]superseded by a later run[/dim] {job.path}")
-    open_loop_only = without_closed_loop(list(status.done.values()))
-    if open_loop_only:
+    finished = list(status.done.values())
+    open_loop = without_closed_loop(finished)
+    if open_loop:
+        what = (
+            "the tables show their open-loop test (`open_loop_test` in metrics.json) at the Full level"
+            if len(open_loop) == len(finished)
+            else "their closed-loop cells are empty; their open-loop test (`open_loop_test` in metrics.json) "
+            "fills the Full ADE / FDE / quality cells"
+        )
         console.print(
-            f"  [yellow]no closed-loop results[/yellow] in {len(open_loop_only)} of the finished jobs (a source "
-            "without a world, e.g. data=openuav or data=features, or closed_loop=false): their closed-loop cells "
-            "are empty; their open-loop test (`open_loop_test` in metrics.json) fills the Full ADE / FDE / "
-            "SmoothMean / TurnMean cells, the default columns of a sweep of such jobs",
+            f"  [yellow]no closed-loop results[/yellow] in {len(open_loop)} of the finished jobs (a source "
+            f"without a world, e.g. data=openuav or data=features, or closed_loop=false): {what}",
             highlight=False,
         )
+    for note in result.notes:
+        console.print(f"  [yellow]note[/yellow] {escape(note)}", highlight=False)
     if result.rerun:
         complete = f"python -m dynfly.aggregate {shlex.quote(str(result.sweep_dir))} --rerun-missing --run"
         console.print(

@@ -10,7 +10,8 @@ from pathlib import Path
 
 from omegaconf import DictConfig, OmegaConf
 
-from dynfly.aggregate.jobs import Job, SweepStatus, is_number
+from dynfly.aggregate.jobs import Job, SweepStatus
+from dynfly.aggregate.open_loop_tables import as_open_loop, figure_as_open_loop, open_loop_only
 from dynfly.aggregate.overrides import Overrides, same_value, split_override, value_string, without_seed
 from dynfly.errors import ConfigError
 from dynfly.metrics.names import (
@@ -87,22 +88,18 @@ def group_jobs(status: SweepStatus, row_spec: DictConfig | dict | None) -> list[
 
 
 def _value(job: Job, split: str, level: str, metric: str) -> float | None:
-    """The job's metric, None where absent or NaN (a finished job's values are numbers: ``jobs.bad_metric`` fails
-    the job at load otherwise). A job without that closed-loop value gives its open-loop test's for the Full level
-    (a source without a world: ``open_loop_test.<split>.<metric>``, over every sample of the split)."""
-    try:
-        value = job.result["closed_loop"][split][level][metric]  # type: ignore[index]
-    except (KeyError, TypeError):
-        value = _open_loop_value(job, split, metric) if level == "full" else None
+    """The job's metric, None where absent or NaN (a finished job's values are numbers: ``jobs.bad_metric`` and
+    ``jobs.bad_open_loop`` fail the job at load otherwise). A job without that closed-loop value gives its
+    open-loop test's for the Full level (a source without a world: ``open_loop_test.<split>.<metric>``, over every
+    sample of the split)."""
+    result = job.result or {}
+    value = result.get("closed_loop", {}).get(split, {}).get(level, {}).get(metric)
+    if value is None and level == "full":
+        value = result.get("open_loop_test", {}).get(split, {}).get(metric)
     if value is None:
         return None
     value = float(value)
     return None if math.isnan(value) else value
-
-
-def _open_loop_value(job: Job, split: str, metric: str) -> float | None:
-    value = ((job.result or {}).get("open_loop_test") or {}).get(split, {}).get(metric)
-    return value if is_number(value) else None
 
 
 def measured_cell(jobs: Sequence[Job], column: tuple[str, str, str]) -> tuple[Cell, list[float]]:
@@ -122,8 +119,6 @@ FIGURE_KEYS = frozenset({"x", "title", "split", "difficulty", "metrics"})
 IMPROVEMENT_KEYS = frozenset({"label", "of", "over"})
 #: the metrics a table's columns may hold: every metric of a job's closed-loop report and of its open-loop test
 TABLE_METRICS: tuple[str, ...] = CLOSED_LOOP_METRICS + OPEN_LOOP_METRICS
-#: the default columns of a sweep whose jobs ran an open-loop test alone (a source without a world)
-OPEN_LOOP_TABLE_METRICS: tuple[str, ...] = (*OPEN_LOOP_METRICS, "SmoothMean", "TurnMean")
 
 
 def _check_keys(where: str, block: object, known: frozenset[str]) -> None:
@@ -182,34 +177,39 @@ def table_specs(config: DictConfig | None, jobs: Sequence[Job]) -> list[dict]:
     if not isinstance(specs, list):
         raise ConfigError(f"dynfly_table.tables must be a list of tables, got {specs!r}")
     name = table_cfg.get("name") or "results"
-    found = {s for j in jobs if j.ok for s in j.result["closed_loop"]}  # type: ignore[index]
-    # jobs on a source without a world (data=openuav, features) report an open-loop test alone: their tables
-    # default to its metrics, at the one level it has
-    open_loop_only = not found and any((j.result or {}).get("open_loop_test") for j in jobs if j.ok)
-    if open_loop_only:
-        found = {s for j in jobs if j.ok for s in (j.result or {}).get("open_loop_test") or {}}
+    open_loop = open_loop_only(jobs)  # a source without a world: its tables default to the open-loop test's
+    block = "open_loop_test" if open_loop else "closed_loop"
+    found = {s for j in jobs if j.ok for s in (j.result or {}).get(block) or {}}
     others = sorted(found - set(REPORT_SPLITS))  # splits of the jobs' own beyond the report's
     present = [s for s in REPORT_SPLITS if s in found] + others
     if not present:  # no finished job (all failed): the report's splits as empty cells, the rows still listed
         present = list(REPORT_SPLITS)
-    default_levels = ["full"] if open_loop_only else list(DIFFICULTIES)
-    default_metrics = OPEN_LOOP_TABLE_METRICS if open_loop_only else NAVIGATION_METRICS
     out = []
     for i, spec in enumerate(specs):
         _check_table_spec(f"dynfly_table.tables[{i}]", spec, [*REPORT_SPLITS, *others])
         key = spec.get("key") or (name if len(specs) == 1 else f"{name}_{i}")
-        out.append(
-            {
-                "key": key,
-                "title": spec.get("title") or key,
-                "paper": spec.get("paper"),
-                "splits": list(spec.get("splits") or present),
-                "difficulties": list(spec.get("difficulties") or default_levels),
-                "metrics": list(spec.get("metrics") or default_metrics),
-                "improvement": spec.get("improvement"),
-            }
-        )
+        filled = {
+            "key": key,
+            "title": spec.get("title") or key,
+            "paper": spec.get("paper"),
+            "splits": list(spec.get("splits") or present),
+            "difficulties": list(spec.get("difficulties") or DIFFICULTIES),
+            "metrics": list(spec.get("metrics") or NAVIGATION_METRICS),
+            "improvement": spec.get("improvement"),
+            "note": None,
+        }
+        out.append({**filled, **as_open_loop(key, spec)} if open_loop else filled)
     return out
+
+
+def figure_spec(config: DictConfig | None, jobs: Sequence[Job]) -> tuple[dict | None, str | None]:
+    """The ``dynfly_table.figure`` block (None when absent) for ``jobs``, and a note when jobs that ran an
+    open-loop test alone made it draw other metrics than it names (see :func:`figure_as_open_loop`)."""
+    figure = config.get("figure") if config is not None else None
+    if not figure:
+        return None, None
+    figure = OmegaConf.to_container(figure, resolve=False)
+    return figure_as_open_loop(figure) if open_loop_only(jobs) else (figure, None)
 
 
 def build_table(spec: dict, groups: Sequence[Group], dataset: str) -> ResultTable:
