@@ -15,7 +15,11 @@ from hydra.errors import ConfigCompositionException
 from plugin_fixtures import write_toy_plugin
 from test_plugins_search_path import fake_dynfly_conf
 
-from hydra_plugins.dynfly_searchpath.config_source import DynflyFileConfigSource, read_files_through_dynfly
+from hydra_plugins.dynfly_searchpath.config_source import (
+    DynflyFileConfigSource,
+    command_line_config_dir,
+    read_files_through_dynfly,
+)
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 #: a head option whose fourth line is not YAML (a mapping value inside a plain scalar, column 6)
@@ -89,3 +93,49 @@ def test_train_reports_a_broken_plugin_option_in_one_line(tmp_path: Path) -> Non
     assert "Traceback" not in done.stderr
     assert f"\n{file}:4:7: YAML syntax error: mapping values are not allowed here\n" in done.stderr
     assert not (tmp_path / "run").exists()  # stopped at composition, before any run folder
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [["-cd", "{dir}"], ["--config-dir", "{dir}"], ["--config-dir={dir}"], ["seed=1", "-cd", "{dir}", "-m"]],
+)
+def test_the_command_line_config_dir_is_read_as_hydra_reads_it(tmp_path: Path, argv: list[str]) -> None:
+    argv = [a.format(dir=tmp_path) for a in argv]
+    assert command_line_config_dir(argv) == str(tmp_path)
+
+
+@pytest.mark.parametrize("argv", [[], ["seed=1", "-m"], ["-cd", "no/such/folder"], ["--cfg", "nonsense"]])
+def test_no_usable_config_dir_adds_nothing(argv: list[str]) -> None:
+    assert command_line_config_dir(argv) is None
+
+
+def test_a_yaml_error_in_a_cd_folder_is_one_line(tmp_path: Path) -> None:
+    """A sweep file given with -cd was read by Hydra's own file source, which printed PyYAML's traceback."""
+    sweeps = tmp_path / "my_sweeps"
+    sweeps.mkdir()
+    (sweeps / "bad.yaml").write_text("defaults:\n  - train\n  - _self_\nseed: [1,\n")
+    env = {k: v for k, v in os.environ.items() if k != "HYDRA_FULL_ERROR"}
+    done = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "dynfly.train",
+            "-cd",
+            str(sweeps),
+            "-cn",
+            "bad",
+            f"hydra.run.dir={tmp_path / 'run'}",
+        ],
+        cwd=REPO_ROOT,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    file = os.path.realpath(sweeps / "bad.yaml")
+    assert done.returncode == 1
+    assert "Traceback" not in done.stderr
+    assert (
+        f"{file}:5:1: YAML syntax error: expected the node content, but found '<stream end>'" in done.stderr
+    )
+    assert not (tmp_path / "run").exists()

@@ -17,7 +17,11 @@ from pathlib import Path
 from hydra.core.config_search_path import ConfigSearchPath
 from hydra.plugins.search_path_plugin import SearchPathPlugin
 
-from hydra_plugins.dynfly_searchpath.config_source import SCHEME, read_files_through_dynfly
+from hydra_plugins.dynfly_searchpath.config_source import (
+    SCHEME,
+    command_line_config_dir,
+    read_files_through_dynfly,
+)
 
 #: search-path entries that name dynfly's config package.
 DYNFLY_PACKAGES = frozenset({"pkg://dynfly.conf", "pkg://dynfly/conf", "pkg://dynfly.conf/"})
@@ -38,13 +42,18 @@ def dynfly_conf_dirs() -> set[str]:
     return dirs
 
 
+def runs_a_dynfly_entry_point() -> bool:
+    """The running program is a dynfly entry point: ``python -m dynfly.<name>`` or a ``dynfly-<name>`` script."""
+    main = sys.modules.get("__main__")
+    main_name = getattr(getattr(main, "__spec__", None), "name", None) or ""
+    return main_name.startswith("dynfly.") or Path(sys.argv[0] if sys.argv else "").name.startswith("dynfly-")
+
+
 def belongs_to_dynfly(search_path: ConfigSearchPath) -> bool:
     """True when the search path is dynfly's: it holds ``pkg://dynfly.conf``, a ``.../dynfly/conf`` folder, dynfly's
     conf (or sweeps) folder under any name, or the running program is a dynfly entry point
     (``python -m dynfly.<name>``, ``dynfly-<name>``), which covers ``-cd sweeps`` runs."""
-    main = sys.modules.get("__main__")
-    main_name = getattr(getattr(main, "__spec__", None), "name", None) or ""
-    if main_name.startswith("dynfly.") or Path(sys.argv[0] if sys.argv else "").name.startswith("dynfly-"):
+    if runs_a_dynfly_entry_point():
         return True
     own = None
     for element in search_path.get_path():
@@ -73,6 +82,9 @@ class DynflySearchPathPlugin(SearchPathPlugin):
             from dynfly.plugins.search_path import extend_search_path
 
             extend_search_path(search_path)
+            config_dir = command_line_config_dir() if runs_a_dynfly_entry_point() else None
+            if config_dir is not None:  # the -cd folder, where Hydra puts it once this hook has run
+                search_path.append(provider="command-line", path=f"file://{config_dir}")
             read_files_through_dynfly(search_path.get_path())
         except Exception as exc:  # a broken plugin must never stop Hydra from starting
             warnings.warn(
