@@ -265,6 +265,12 @@ def test_outputs_mark_the_best(tmp_path: Path) -> None:
     assert r"\toprule" in latex and r"\bottomrule" in latex and r"\cmidrule(lr){2-3}" in latex
     assert r"\textbf{30.00}\,{\tiny(1)}" in latex and r"15.00\,{\scriptsize$\pm$7.07}\,{\tiny(2)}" in latex
     assert r"SR$\uparrow$" in latex and r"NE$\downarrow$" in latex
+    source = (
+        "Published rows: the paper's table tab:component_ablation, Ablation of the trajectory modelling "
+        "components (Test Unseen)."
+    )
+    assert markdown.endswith(f"\n\n*{source}*\n")  # where the published numbers come from
+    assert latex.splitlines()[:2] == ["% Fake table", f"% {source}"]
     with open(tables / "fake.csv") as f:
         rows = list(csv.reader(f))
     assert rows[0][:3] == ["source", "method", "Test Unseen · Full SR↑"]

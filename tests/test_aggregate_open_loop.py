@@ -92,6 +92,8 @@ def test_a_table_naming_closed_loop_metrics_shows_the_open_loop_test_and_says_so
     assert result.notes == [note]
     assert f"note {note}" in printed(result)
     assert json.loads((sweep / "tables" / "summary.json").read_text())["notes"] == [note]
+    assert (sweep / "tables" / "fake.md").read_text().endswith(f"\n\n*{note}*\n")  # the file says so too
+    assert f"% {note}\n" in (sweep / "tables" / "fake.tex").read_text()
 
 
 def test_open_loop_metrics_a_table_names_are_kept(tmp_path: Path) -> None:

@@ -222,8 +222,10 @@ def build_table(spec: dict, groups: Sequence[Group], dataset: str) -> ResultTabl
     if improvement:
         measured.rows.append(_improvement_row(measured, improvement, columns))
     blocks = [measured]
+    notes = [spec["note"]] if spec.get("note") else []
     if spec.get("paper"):
         paper = paper_table(spec["paper"])
+        notes.append(f"Published rows: the paper's table {paper.tex_label}, {paper.caption}.")
         published = Block(PUBLISHED_SOURCE)
         for row in paper.rows:
             label = f"{row.label} ({row.group})" if row.group else row.label
@@ -233,7 +235,7 @@ def build_table(spec: dict, groups: Sequence[Group], dataset: str) -> ResultTabl
                 cells[(split, level, metric)] = Cell(mean=math.nan if value is None else value, n=None)
             published.rows.append(Row(label, cells, summary=row.label == "Improvement"))
         blocks.append(published)
-    return ResultTable(spec["key"], spec["title"], columns, blocks).mark_best()
+    return ResultTable(spec["key"], spec["title"], columns, blocks, notes).mark_best()
 
 
 def _improvement_row(block: Block, spec: dict, columns: list) -> Row:

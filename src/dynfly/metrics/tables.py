@@ -5,7 +5,8 @@ embedded`` and ``published, OpenUAV``). A cell is a mean over seeds with its sam
 number of seeds ``n``; published cells have ``n = None``. The best mean of each column is marked per block
 (lower is better for NE and the quality metrics, higher otherwise; ties at the printed precision are all
 marked); summary rows such as
-"Improvement" are never marked.
+"Improvement" are never marked. A table's ``notes`` (where its published rows come from, what it shows in place of
+what was asked) follow the Markdown table and open the LaTeX one as comments.
 """
 
 from __future__ import annotations
@@ -56,6 +57,7 @@ class ResultTable:
     title: str
     columns: list[Column]
     blocks: list[Block]
+    notes: list[str] = field(default_factory=list)
 
     def mark_best(self) -> ResultTable:
         """Flag the best mean of every column within each block; ties at the printed precision are all marked."""
@@ -124,6 +126,8 @@ def to_markdown(table: ResultTable) -> str:
         for row in block.rows:
             cells = [cell_text(row.cells.get(c, Cell()), c[2]) for c in table.columns]
             lines.append(f"| {_md_escape(row.label)} | " + " | ".join(cells) + " |")
+    for note in table.notes:
+        lines += ["", f"*{note}*"]
     return "\n".join(lines) + "\n"
 
 
@@ -153,7 +157,8 @@ def _tex_cell(cell: Cell, metric: str) -> str:
 def to_latex(table: ResultTable) -> str:
     """A booktabs ``tabular`` with multicolumn split / difficulty groups, arrows and bold best values."""
     cols = table.columns
-    out = [f"% {table.title}", r"\begin{tabular}{l" + "c" * len(cols) + "}", r"\toprule"]
+    out = [f"% {table.title}", *(f"% {note}" for note in table.notes)]
+    out += [r"\begin{tabular}{l" + "c" * len(cols) + "}", r"\toprule"]
     for depth in ((0,) if _several_splits(table) else ()) + (1,):
         spans = _spans([c[: depth + 1] for c in cols])
         names = [
