@@ -10,7 +10,8 @@ from __future__ import annotations
 import importlib
 import sysconfig
 import traceback
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from typing import TYPE_CHECKING, Any
 
 from dynfly.plugins.catalog import option_file
@@ -114,8 +115,30 @@ def check_head(
     """
     import torch
 
+    _check_declared(head, horizon, origin)
+    name = type(head).__qualname__
+    device, dtype = _placement(head)
+    with torch.random.fork_rng(devices=[device] if device.type == "cuda" else []), _restored(head):
+        torch.manual_seed(0)
+        cases = _dummy_cases(context_dim, horizon, tokens, device, dtype)
+        head.eval()
+        for intent, _ in cases:
+            what = f"{name}.generate({_shapes(intent)})"
+            with torch.no_grad():
+                out = _call(origin, what, lambda i=intent: head.generate(i))
+            _check_waypoints(origin, name, out, intent, horizon)
+        head.train()
+        for intent, expert in cases:
+            with torch.enable_grad():
+                what = f"{name}.loss({_shapes(intent)}, expert)"
+                terms = _call(origin, what, lambda i=intent, e=expert: head.loss(i, e))
+            _check_terms(origin, name, head, terms)
+
+
+def _check_declared(head: nn.Module, horizon: int, origin: str) -> None:
+    """What the contract asks of the class itself: a TrajectoryHead implementing loss and generate, and the
+    run's horizon stored as ``head.horizon``."""
     from dynfly.heads.base import TrajectoryHead
-    from dynfly.types import Intent
 
     name = type(head).__qualname__
     if not isinstance(head, TrajectoryHead):
@@ -134,42 +157,53 @@ def check_head(
             f"{origin}: {name}.horizon = {own_horizon!r}, expected {horizon} (set `horizon: ${{horizon}}` in its "
             f"yaml and store it as self.horizon)"
         )
+
+
+def _placement(head: nn.Module) -> tuple[Any, Any]:
+    """The device and floating dtype of the head's first parameter (or buffer); the CPU and float32 for none."""
+    import torch
+
     tensor = next(iter(head.parameters()), None)
     tensor = next(iter(head.buffers()), None) if tensor is None else tensor
     device = tensor.device if tensor is not None else torch.device("cpu")
     dtype = tensor.dtype if tensor is not None and tensor.is_floating_point() else torch.float32
+    return device, dtype
+
+
+def _dummy_cases(
+    context_dim: int, horizon: int, tokens: int | None, device: Any, dtype: Any
+) -> list[tuple[Any, Any]]:
+    """``(intent, expert [B, horizon, 3])`` per checked batch: a ``[2, D]`` context, and when ``tokens`` is set a
+    ``[3, tokens, D]`` token context, each with a ``[B, 3]`` target, drawn from the current RNG."""
+    import torch
+
+    from dynfly.types import Intent
+
+    cases = []
+    for b in [CHECK_BATCH] if tokens is None else [CHECK_BATCH, CHECK_BATCH + 1]:
+        context = torch.randn(b, context_dim, device=device, dtype=dtype)
+        if b != CHECK_BATCH:
+            context = context[:, None].expand(-1, tokens, -1).contiguous()
+        target = torch.randn(b, 3, device=device, dtype=dtype)
+        cases.append((Intent(context, target), torch.randn(b, horizon, 3, device=device, dtype=dtype)))
+    return cases
+
+
+@contextmanager
+def _restored(head: nn.Module) -> Iterator[None]:
+    """The head's buffers and train / eval mode as they were before the block, whatever the block did."""
+    import torch
+
     buffers = {key: value.detach().clone() for key, value in head.named_buffers()}
     was_training = head.training
-    rng_devices = [device] if device.type == "cuda" else []
-    with torch.random.fork_rng(devices=rng_devices):
-        torch.manual_seed(0)
-        batches = [CHECK_BATCH] if tokens is None else [CHECK_BATCH, CHECK_BATCH + 1]
-        cases = []  # (intent, expert) per batch size: [B, D] context, then [B + 1, tokens, D] tokens
-        for b in batches:
-            context = torch.randn(b, context_dim, device=device, dtype=dtype)
-            if b != CHECK_BATCH:
-                context = context[:, None].expand(-1, tokens, -1).contiguous()
-            target = torch.randn(b, 3, device=device, dtype=dtype)
-            cases.append((Intent(context, target), torch.randn(b, horizon, 3, device=device, dtype=dtype)))
-        try:
-            head.eval()
-            for intent, _ in cases:
-                what = f"{name}.generate({_shapes(intent)})"
-                with torch.no_grad():
-                    out = _call(origin, what, lambda i=intent: head.generate(i))
-                _check_waypoints(origin, name, out, intent, horizon)
-            head.train()
-            for intent, expert in cases:
-                with torch.enable_grad():
-                    what = f"{name}.loss({_shapes(intent)}, expert)"
-                    terms = _call(origin, what, lambda i=intent, e=expert: head.loss(i, e))
-                _check_terms(origin, name, head, terms)
-        finally:
-            head.train(was_training)
-            with torch.no_grad():
-                for key, value in head.named_buffers():
-                    if key in buffers:
-                        value.copy_(buffers[key])
+    try:
+        yield
+    finally:
+        head.train(was_training)
+        with torch.no_grad():
+            for key, value in head.named_buffers():
+                if key in buffers:
+                    value.copy_(buffers[key])
 
 
 def check_front_end(front_end: nn.Module, origin: str) -> None:
