@@ -28,13 +28,11 @@ from __future__ import annotations
 
 import copy
 import json
-import sys
 import warnings
 from pathlib import Path
 from typing import Any
 
 import torch
-from omegaconf import OmegaConf
 from torch import Tensor, nn
 
 from dynfly.atomic import atomic_write
@@ -221,23 +219,17 @@ def main(argv: list[str] | None = None) -> Path:
 
     A bad argument, a missing or foreign checkpoint, or a format the extension contradicts exits with status 1 and
     one line naming it (``HYDRA_FULL_ERROR=1``: the traceback, as for the Hydra entry points)."""
-    argv = list(sys.argv[1:] if argv is None else argv)
-    if any(a in ("-h", "--help", "help") for a in argv):
-        print(USAGE)
-        raise SystemExit(0)
-    args = OmegaConf.from_cli(argv)
-    known = {"ckpt_path", "out", "format", "steps", "tokens", "opset"}
-    unknown = sorted(set(args) - known)
-    if unknown:
-        raise SystemExit(
-            f"dynfly.export: unknown argument(s) {unknown}; known: {', '.join(sorted(known))} (--help: usage)"
-        )
-    for key in ("ckpt_path", "out"):
-        if args.get(key) is None:
-            raise SystemExit(f"dynfly.export: {key}=... is required (--help: usage)")
+    from dynfly.cli_arguments import key_value_arguments
     from dynfly.cli_errors import plain_errors
 
     with plain_errors("dynfly.export"):
+        args = key_value_arguments(
+            argv,
+            USAGE,
+            command="dynfly.export",
+            known=("ckpt_path", "out", "format", "steps", "tokens", "opset"),
+            required=("ckpt_path", "out"),
+        )
         path, format = _run(args)
     print(f"dynfly.export: wrote {path} ({format})")
     return path

@@ -12,7 +12,6 @@ of :mod:`dynfly.data.features`; train on it with ``data=features data.source.pat
 from __future__ import annotations
 
 import logging
-import sys
 from pathlib import Path
 from typing import Any
 
@@ -83,26 +82,22 @@ def main(argv: list[str] | None = None) -> Path:
     missing or foreign checkpoint, or an unknown split exits with status 1 and one line naming it
     (``HYDRA_FULL_ERROR=1``: the traceback, as for the Hydra entry points)."""
     from dynfly.build import build_source
+    from dynfly.cli_arguments import key_value_arguments
     from dynfly.cli_errors import plain_errors
 
-    argv = list(sys.argv[1:] if argv is None else argv)
-    if any(a in ("-h", "--help", "help") for a in argv):
-        print(__doc__.strip())
-        raise SystemExit(0)
     with plain_errors(PROG):
-        args = OmegaConf.from_cli(argv)
-        for key in ("ckpt_path", "out"):
-            if args.get(key) is None:
-                raise ConfigError(f"{key}=... is required (--help: usage)")
+        args = key_value_arguments(
+            argv,
+            __doc__.strip(),
+            command=PROG,
+            known=("ckpt_path", "out", "splits", "batch_size"),
+            required=("ckpt_path", "out"),
+            groups=("data",),
+            hint="the front-end is the checkpoint's, as trained",
+        )
         ckpt_path, out = str(args.pop("ckpt_path")), str(args.pop("out"))
         splits = split_names(args.pop("splits", None))
         batch_size = count("batch_size", args.pop("batch_size", 256), 1)
-        others = sorted(key for key in args if key != "data")
-        if others:
-            raise ConfigError(
-                f"{', '.join(others)}: not an export_features argument; known: ckpt_path, out, splits, batch_size "
-                "and data.* (the front-end is the checkpoint's, as trained)"
-            )
         layer = MotionLayer.from_checkpoint(ckpt_path, with_front_end=True)
         cfg = OmegaConf.merge(OmegaConf.create(layer.config), args)
         if "data" not in cfg or "source" not in cfg.data:

@@ -124,8 +124,12 @@ def test_bad_export_arguments(dit_ckpt, tmp_path):
         export_mod.export(layer, tmp_path / "x", format="tflite")
     with pytest.raises(ValueError, match="opset >= 17"):
         export_mod.export(layer, tmp_path / "x", format="onnx", opset=13)
-    with pytest.raises(SystemExit, match="unknown argument"):
+    with pytest.raises(SystemExit) as stop:
         export_mod.main([f"ckpt_path={dit_ckpt}", "out=x", "fromat=onnx"])
+    assert stop.value.code == (
+        "dynfly.export: error: fromat: not an argument of dynfly.export; known: ckpt_path, out, format, steps, "
+        "tokens, opset"
+    )
 
 
 def test_export_leaves_the_callers_layer_as_it_was(dit_ckpt, tmp_path):

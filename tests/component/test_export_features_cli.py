@@ -15,6 +15,10 @@ from dynfly.export_features import main, split_names
         ([], "ckpt_path=... is required (--help: usage)"),
         (["ckpt_path=a.ckpt"], "out=... is required (--help: usage)"),
         (
+            ["ckpt_path=a.ckpt", "out=o", "splits=[train,"],
+            "ckpt_path=a.ckpt out=o splits=[train,: not key=value",
+        ),
+        (
             ["ckpt_path=a.ckpt", "out=o", "splits=train,tset_seen"],
             "splits='train,tset_seen': unknown split(s) ['tset_seen']",
         ),
@@ -22,7 +26,8 @@ from dynfly.export_features import main, split_names
         (["ckpt_path={tmp}/absent.ckpt", "out=o"], "ckpt_path='{tmp}/absent.ckpt': no such checkpoint file"),
         (  # was silently ignored: the front-end is built from the checkpoint, as trained
             ["ckpt_path=a.ckpt", "out=o", "front_end.context_tokens=true", "seed=3"],
-            "front_end, seed: not an export_features argument; known: ckpt_path, out, splits, batch_size and data.*",
+            "front_end, seed: not arguments of dynfly.export_features; known: ckpt_path, out, splits, batch_size "
+            "and data.* (the front-end is the checkpoint's, as trained)",
         ),
     ],
 )
