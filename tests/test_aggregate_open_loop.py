@@ -12,7 +12,9 @@ from omegaconf import OmegaConf
 from rich.console import Console
 
 from dynfly.aggregate import aggregate
+from dynfly.aggregate.open_loop_tables import open_loop_only
 from dynfly.aggregate.run import print_aggregate
+from dynfly.aggregate.tables import measured_cell
 from test_aggregate import cell, write_sweep
 
 A0 = ("+experiment=a", "seed=0", "debug=fast")
@@ -159,3 +161,54 @@ def test_a_bad_open_loop_value_fails_its_job_and_names_the_file_and_field(
     assert {j.overrides: j.status for j in aggregated.status.failed}[A0] == f"{path}: {reason}"
     a = cell(aggregated, aggregated.tables[0].key, "+experiment=a", ("test_seen", "full", "ADE"))
     assert (a.mean, a.n) == (2.0, 1)  # seed 1 alone
+
+
+def test_an_open_loop_value_fills_the_full_level_alone(tmp_path: Path) -> None:
+    """In a sweep mixing jobs with and without a closed loop, a job's open-loop test is over all of a split's
+    samples: it fills a Full cell, never an Easy or Hard one."""
+    sweep = write_sweep(tmp_path)
+    as_open_loop_jobs(sweep)
+    job = next(j for j in aggregate(sweep, figure=False).status.done.values())
+    full, _ = measured_cell([job], ("test_unseen", "full", "ADE"))
+    hard, _ = measured_cell([job], ("test_unseen", "hard", "ADE"))
+    assert full.n == 1 and hard.n == 0
+
+
+def test_a_failed_jobs_closed_loop_block_does_not_make_the_sweep_closed_loop(tmp_path: Path) -> None:
+    """Only finished jobs decide whether a sweep ran an open-loop test alone: a failed job that still wrote a
+    closed-loop block (a bad value in it) must not switch the tables back to empty closed-loop columns."""
+    sweep = write_sweep(tmp_path)
+    as_open_loop_jobs(sweep)
+    path = sweep / "0" / "metrics.json"
+    result = json.loads(path.read_text())
+    result["closed_loop"] = {"test_unseen": {"full": {"SR": "n/a"}}}
+    path.write_text(json.dumps(result))
+    aggregated = aggregate(sweep, figure=False)
+    assert A0 in {j.overrides for j in aggregated.status.failed}
+    assert open_loop_only(aggregated.status.jobs)
+    assert aggregated.tables[0].columns == [("test_unseen", "full", m) for m in COLUMNS]
+
+
+def test_a_figure_at_another_level_draws_the_full_one(tmp_path: Path, monkeypatch) -> None:
+    """A figure asking for the Hard level draws the open-loop test's Full values (the only level it has), and
+    its note says so."""
+    import dynfly.metrics.figures
+
+    drawn = {}
+    monkeypatch.setattr(
+        dynfly.metrics.figures,
+        "sensitivity_figure",
+        lambda points, **kw: drawn.update(points=points, **kw) or [],
+    )
+    sweep = write_sweep(tmp_path, figure=True, key="head.n_ctrl", values=("2", "4"))
+    multirun = OmegaConf.load(sweep / "multirun.yaml")
+    multirun.dynfly_table.figure.difficulty = "hard"
+    multirun.dynfly_table.figure.metrics = ["ADE"]
+    OmegaConf.save(multirun, sweep / "multirun.yaml")
+    as_open_loop_jobs(sweep)
+    result = aggregate(sweep)
+    assert drawn["difficulty"] == "full" and drawn["points"] == {"ADE": {2.0: [2.0, 3.0], 4.0: [6.0]}}
+    assert (
+        result.notes[-1]
+        == "figure: its jobs ran an open-loop test alone, so it draws the Full level in place of hard"
+    )

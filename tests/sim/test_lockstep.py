@@ -7,7 +7,16 @@ import numpy as np
 import pytest
 
 from dynfly.data.episode import Episode, instruction_features
-from dynfly.sim.lockstep import ChunkState, PerEpisode, pad_references, progress_along
+from dynfly.sim.lockstep import (
+    DIVERGING_STEPS,
+    END_REASONS,
+    RUNNING,
+    ChunkState,
+    PerEpisode,
+    end_reasons,
+    pad_references,
+    progress_along,
+)
 
 
 def _episode(rng: np.random.Generator, length: int) -> Episode:
@@ -92,3 +101,39 @@ def test_progress_is_the_first_nearest_reference_point_from_the_progress_on():
         distances = np.linalg.norm(references[r][p:] - positions[i], axis=-1)
         assert got[i] == p + int(np.argmin(distances)), i
     assert got[3] == 20
+
+
+def test_end_reasons_follow_their_priority() -> None:
+    """A step can meet several ends at once: a collision outranks seeing the target (a crash beside the object
+    is not a stop, so never a success), a stop outranks being stuck, and stuck outranks diverging."""
+    hit = np.array([True, True, False, False, False, False])
+    seen = np.array([True, False, True, False, False, False])
+    moved = np.array([0.0, 1.0, 0.0, 0.0, 1.0, 1.0])
+    growing = np.array([DIVERGING_STEPS] * 4 + [DIVERGING_STEPS, DIVERGING_STEPS - 1])
+    reasons = [END_REASONS[r] if r != RUNNING else "running" for r in end_reasons(hit, seen, moved, growing)]
+    assert reasons == ["collision", "collision", "stop", "stuck", "diverging", "running"]
+
+
+def test_diverging_counts_consecutive_steps_away_from_the_target() -> None:
+    """An episode ends as diverging after DIVERGING_STEPS steps in a row that each end farther from the target;
+    one step closer resets the count, so a zig-zag (farther, closer, ...) flies on however long it lasts."""
+    rng = np.random.default_rng(0)
+    episodes = [_episode(rng, 10) for _ in range(2)]
+    text = [instruction_features(e.instruction, 8, 64) for e in episodes]
+    state = ChunkState(episodes, text, 0, resolution=2)
+    rows = np.arange(2)
+    away = (state.pos - state.targets) / np.linalg.norm(state.pos - state.targets, axis=1, keepdims=True)
+    no = np.zeros(2, bool)
+    for step in range(3 * DIVERGING_STEPS):
+        before = state.pos.copy()
+        # episode 0 steps 1 m away from its target every step; episode 1 alternates 1 m away and 0.5 m back
+        state.pos[0] = before[0] + away[0]
+        state.pos[1] = before[1] + (away[1] if step % 2 == 0 else -0.5 * away[1])
+        state.end_step(rows, before, no, no)
+        if step + 1 < DIVERGING_STEPS:
+            assert state.reason[0] == RUNNING, step
+        assert state.reason[1] == RUNNING, step  # never DIVERGING_STEPS growing steps in a row
+        if step + 1 == DIVERGING_STEPS:
+            assert END_REASONS[state.reason[0]] == "diverging"
+            state.reason[0] = RUNNING  # keep flying it: the count goes on growing
+    assert state.growing[0] == 3 * DIVERGING_STEPS and state.growing[1] <= 1

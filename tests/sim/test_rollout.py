@@ -112,6 +112,34 @@ def test_stop_stuck_and_diverging(make_city):
     assert capped.end_reason == "step_limit" and capped.steps == 4
 
 
+@pytest.mark.parametrize(("stop_distance", "x"), [(10.0, 35.0), (30.0, 15.0)])
+def test_the_stop_distance_is_the_flights(make_city, stop_distance: float, x: float) -> None:
+    """The detector stops the drone at the first step end (every 5 m along x) within ``stop_distance`` of the
+    target (41, 0, -1) with it in view: 10 m -> x = 35 (7.2 m; x = 30 is 11.7 m), 30 m -> x = 15 (26.3 m; x = 10
+    is 31.3 m), where the default 18 m stops at x = 25."""
+    city = make_city([[40.0, -1.0, -2.0, 42.0, 1.0, 0.0]], object_rows=1)
+    world = ClosedLoopWorld({"Hand": city}, resolution=4)
+    episode = _straight_episode(0, np.array([41.0, 0.0, -1.0]))
+    log = world.rollout(ForwardPolicy(), [episode], progress=False, stop_distance=stop_distance)[0]
+    assert log.end_reason == "stop"
+    np.testing.assert_allclose(log.flown[-1], [x, 0.0, -5.0], atol=1e-6)
+
+
+def test_a_log_keeps_the_boxes_near_its_flown_path_as_near_its_reference(make_city) -> None:
+    """The plot boxes of a log are those within PLOT_MARGIN of the reference or of the flown path: a drone flying
+    away from its reference (x 0..59) to x = -50 passes a building at x = -45 (45 m from the reference, 9 m from
+    the path), which its plot must show; one 40 m off both is left out."""
+    beside_path = [-46.0, 9.0, -10.0, -44.0, 11.0, 0.0]
+    far_off = [-46.0, 49.0, -10.0, -44.0, 51.0, 0.0]
+    city = make_city([beside_path, far_off, [40.0, -1.0, -2.0, 42.0, 1.0, 0.0]], object_rows=1)
+    world = ClosedLoopWorld({"Hand": city}, resolution=4)
+    facing_away = _straight_episode(2, np.array([41.0, 0.0, -1.0]), yaw=np.pi)
+    log = world.rollout(ForwardPolicy(), [facing_away], progress=False)[0]
+    assert log.end_reason == "diverging" and log.flown[:, 0].min() == pytest.approx(-50.0)
+    kept = {tuple(box) for box in log.extras["boxes"].tolist()}
+    assert tuple(beside_path) in kept and tuple(far_off) not in kept
+
+
 def test_lockstep_batches_are_split_by_batch_size(tiny_source):
     sizes = []
 
