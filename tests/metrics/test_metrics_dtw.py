@@ -114,3 +114,15 @@ def test_numpy_default_backend(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setattr(dtw_module, "_dtw_pair_numba", not_numba)
     a, b = np.zeros((3, 3)), np.ones((2, 3))
     assert dtw(a, b) == pytest.approx(brute_force_dtw(a, b))
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize("side", ["len_a", "len_b"])
+def test_a_zero_length_is_refused(backend: str, side: str) -> None:
+    """A length check relaxed to ``>= 0`` let a zero-length path through: its DTW came back inf (NDTW 0)
+    silently instead of an error naming the lengths."""
+    a, b = np.zeros((2, 3, 3)), np.ones((2, 4, 3))
+    lengths = {"len_a": None, "len_b": None, side: [0, 2]}
+    full = 3 if side == "len_a" else 4
+    with pytest.raises(ValueError, match=rf"{side} must lie in \[1, {full}\], got \[0, 2\]"):
+        dtw_batch(a, b, lengths["len_a"], lengths["len_b"], backend=backend)

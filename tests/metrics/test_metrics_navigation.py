@@ -120,3 +120,71 @@ def test_bad_logs_are_named() -> None:
         navigation_values([log])
     with pytest.raises(ValueError, match="ndtw_eta"):
         navigation_values([], eta=0.0)
+
+
+def test_ne_is_measured_to_the_reference_end_not_the_target() -> None:
+    """NE against the target object instead of the reference path's last point went unseen while every fixture
+    ended its reference on the target; here the target lies 5 m east of the reference end."""
+    log = make_log(line(0, 90), stopped=True, end_reason="stop")
+    log.target_position = np.array([100.0, 5.0, 0.0])
+    got = one(log)
+    assert got["NE"] == pytest.approx(10.0)  # |(90, 0, 0) - (100, 0, 0)|, not sqrt(10^2 + 5^2)
+    assert got["SR"] == 100.0  # SR is still measured to the target: sqrt(125) m < 20 m
+
+
+def test_success_distance_is_three_dimensional() -> None:
+    """A horizontal-only success distance counts a stop 25 m straight above the target as a success."""
+    climb = np.array([[100.0, 0.0, -z] for z in range(1, 26)])  # NED: up is -z
+    log = make_log(
+        np.concatenate([line(0, 100), climb]), stopped=True, end_reason="stop", commanded=line(0, 50)
+    )
+    assert not episode_success(log)
+    got = one(log)
+    assert got["SR"] == 0.0 and got["SPL"] == 0.0 and got["SDTW"] == 0.0
+    assert got["NE"] == pytest.approx(25.0)
+
+
+@pytest.mark.parametrize(("radius", "osr"), [(10.0, 0.0), (20.0, 100.0)])
+def test_osr_uses_the_success_radius(radius: float, osr: float) -> None:
+    """OSR compared against a fixed 20 m instead of ``success_radius``: a waypoint 15 m from the target counted
+    with a 10 m radius."""
+    log = make_log(line(0, 70), stopped=False, end_reason="collision", commanded=np.array([[85.0, 0, 0]]))
+    assert one(log, success_radius=radius)["OSR"] == osr
+
+
+def test_spl_subtracts_the_success_radius_from_the_reference_length() -> None:
+    """SPL's ``L_gt`` used a fixed 20 m instead of ``success_radius`` (80 / 97 here instead of 95 / 97)."""
+    log = make_log(line(0, 97), stopped=True, end_reason="stop")
+    got = one(log, success_radius=5.0)
+    assert got["SR"] == 100.0  # 3 m from the target
+    assert got["SPL"] == pytest.approx(100.0 * 95.0 / 97.0)  # L_gt = 100 - 5, L_pred = 97
+
+
+@pytest.mark.parametrize(
+    ("waypoint", "radius"),
+    [([90.0, 0.0, 0.0], 10.0), ([97.0, 4.0, 0.0], 5.0), ([80.0, 0.0, 0.0], 20.0)],
+)
+def test_a_waypoint_exactly_at_the_radius_counts_for_osr(waypoint: list[float], radius: float) -> None:
+    """OSR's rule is ``<= success_radius``: a strict ``<`` dropped a waypoint exactly on the radius (distances
+    10, 5 (a 3-4-5 triangle) and 20 m, exact in floating point)."""
+    log = make_log(line(0, 30), stopped=False, end_reason="collision", commanded=np.array([waypoint]))
+    assert one(log, success_radius=radius)["OSR"] == 100.0
+    assert one(log, success_radius=np.nextafter(radius, 0.0))["OSR"] == 0.0
+
+
+def test_metric_class_passes_its_success_radius_on() -> None:
+    """NavigationMetrics dropped ``success_radius`` when calling navigation_values, so every radius gave the
+    default 20 m's values (SR 100 / 2 here instead of 0)."""
+    logs = [
+        make_log(line(0, 90), stopped=True, end_reason="stop"),  # 10 m from the target: success at 20, not 5
+        make_log(line(0, 85), stopped=False, end_reason="step_limit"),  # commanded x=85: OSR at 20, not 5
+    ]
+    metric = NavigationMetrics(success_radius=5.0)
+    metric.update(logs)
+    got = metric.compute()
+    at_five = navigation_values(logs, success_radius=5.0)
+    at_twenty = navigation_values(logs, success_radius=20.0)
+    for name, values in at_five.items():
+        assert float(got[name]) == pytest.approx(values.mean())
+    assert float(got["SR"]) == 0.0 and float(got["OSR"]) == 0.0 and float(got["SPL"]) == 0.0
+    assert at_twenty["SR"].mean() == 50.0 and at_twenty["OSR"].mean() == 100.0

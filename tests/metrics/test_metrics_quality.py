@@ -136,3 +136,17 @@ def test_one_plain_path_and_a_bad_episode_log() -> None:
     bad = make_log(np.array([[0.0, 0, 0], [np.nan, 0, 0], [1.0, 1.0, 0]]), stopped=False, end_reason="stuck")
     with pytest.raises(ValueError, match=r"EpisodeLog '.*': flown contains NaN or Inf"):
         metric.update([bad])
+
+
+def test_a_plan_with_two_distinct_points_is_left_out_of_the_batch_average() -> None:
+    """Counting plans with ``>= 2`` distinct points took in a plan whose only move is one step: its values are NaN,
+    so the batch's means came out NaN instead of the good plan's values."""
+    good = torch.tensor([[0.0, 0, 0], [1, 0, 0], [2, 0, 0], [2, 1, 0], [2, 2, 0]])
+    one_step = torch.tensor([[0.0, 0, 0], [1, 0, 0], [1, 0, 0], [1, 0, 0], [1, 0, 0]])
+    metric = TrajectoryQuality()
+    metric.update(torch.stack([good, one_step]))
+    assert int(metric.episodes) == 1
+    want = path_quality(good.numpy())
+    for name, value in metric.compute().items():
+        assert float(value) == pytest.approx(want[name], rel=1e-12, abs=1e-12)
+    assert float(metric.compute()["SmoothMean"]) == pytest.approx(math.sqrt(2.0) / 3)
