@@ -14,6 +14,7 @@ from openuav_tree import straight, write_episode
 from dynfly.data import schema
 from dynfly.data.datamodule import DynflyDataModule
 from dynfly.data.openuav import OpenUAVSource
+from dynfly.metrics.quality import path_quality
 from dynfly.open_loop_test import open_loop_test, open_loop_test_without_world
 from helpers import composed
 
@@ -89,6 +90,27 @@ def test_test_unseen_pools_the_samples_of_both_unseen_splits(tree) -> None:
         assert math.isclose(pooled[metric], (4 * by_map[metric] + 2 * by_object[metric]) / 6, rel_tol=1e-9)
     assert math.isclose(by_map["FDE"], 7.0, rel_tol=1e-6)  # horizon 7 at 1 m / step
     assert math.isclose(by_object["FDE"], 21.0, rel_tol=1e-6)  # and at 3 m / step
+
+
+def test_the_plan_quality_is_the_policys_not_the_experts(tree) -> None:
+    """SmoothMean / TurnMean of the open-loop test are those of the predicted plans: a policy that zig-zags
+    (every other waypoint 1 m to the side) reports its own plans' values (hand: SmoothMean 2, TurnMean
+    2 atan(1) = pi / 2 at 1 m steps), not the straight expert's zeros."""
+    data = DynflyDataModule(OpenUAVSource(tree, val_holdout=0.0), horizon=7, history=4, batch_size=3)
+
+    def zigzag(batch: dict[str, torch.Tensor]) -> torch.Tensor:
+        expert = batch[schema.WAYPOINTS].float()
+        side = torch.zeros_like(expert)
+        side[:, 1::2, 1] = 1.0  # body frame: y is to the right
+        return torch.linspace(1.0, 7.0, 7)[None, :, None] * torch.tensor([1.0, 0.0, 0.0]) + side
+
+    result = open_loop_test(zigzag, data, ["test_seen"])["test_seen"]
+    plan = zigzag({schema.WAYPOINTS: torch.zeros(1, 7, 3)})[0].numpy()
+    want = path_quality(plan)
+    for name in ("SmoothMean", "SmoothVar", "TurnMean", "TurnVar"):
+        assert math.isclose(result[name], want[name], rel_tol=1e-9, abs_tol=1e-12)
+    assert math.isclose(result["SmoothMean"], 2.0, rel_tol=1e-9)  # |(0, +-2, 0)| at every interior point
+    assert math.isclose(result["TurnMean"], math.pi / 2, rel_tol=1e-6)  # (1, 1), (1, -1): 90 deg
 
 
 def test_train_records_the_open_loop_test_where_there_is_no_world(tree, tmp_path) -> None:
