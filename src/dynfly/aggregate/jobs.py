@@ -71,38 +71,23 @@ def is_number(value: object) -> bool:
     return value is None or (isinstance(value, int | float) and not isinstance(value, bool))
 
 
-def bad_metric(closed_loop: dict) -> str | None:
-    """The first ``closed_loop.<split>.<difficulty>.<metric>`` that is not a number (or null / NaN) or not laid
-    out as ``{split: {difficulty: {metric: value}}}``, as ``field = value is not ...``; None when all are."""
-    for split, levels in closed_loop.items():
-        if not isinstance(levels, dict):
-            return f"closed_loop.{split} = {levels!r} is not a mapping of difficulties"
-        for level, metrics in levels.items():
-            problem = _bad_values(f"closed_loop.{split}.{level}", metrics)
-            if problem:
-                return problem
-    return None
+#: how a job's results nest down to their numbers: closed_loop.<split>.<difficulty>.<metric> and
+#: open_loop_test.<split>.<metric>
+CLOSED_LOOP_LAYERS = ("splits", "difficulties", "metrics")
+OPEN_LOOP_LAYERS = ("splits", "metrics")
 
 
-def bad_open_loop(open_loop_test: object) -> str | None:
-    """The first ``open_loop_test.<split>.<metric>`` that is not a number (or null / NaN) or not laid out as
-    ``{split: {metric: value}}`` (what :func:`dynfly.open_loop_test.open_loop_test` writes); None when all are."""
-    if not isinstance(open_loop_test, dict):
-        return f"open_loop_test = {open_loop_test!r} is not a mapping of splits"
-    for split, metrics in open_loop_test.items():
-        problem = _bad_values(f"open_loop_test.{split}", metrics)
+def bad_value(where: str, block: object, layers: Sequence[str]) -> str | None:
+    """The first place in ``block`` (named ``where``) that is not laid out as mappings of ``layers``, outermost
+    first, down to numbers (or null / NaN), as ``field = value is not ...``; None when all of it is."""
+    if not layers:
+        return None if is_number(block) else f"{where} = {block!r} is not a number"
+    if not isinstance(block, dict):
+        return f"{where} = {block!r} is not a mapping of {layers[0]}"
+    for key, inner in block.items():
+        problem = bad_value(f"{where}.{key}", inner, layers[1:])
         if problem:
             return problem
-    return None
-
-
-def _bad_values(where: str, metrics: object) -> str | None:
-    """``where = metrics is not a mapping of metrics``, or the first of its values that is not a number."""
-    if not isinstance(metrics, dict):
-        return f"{where} = {metrics!r} is not a mapping of metrics"
-    for metric, value in metrics.items():
-        if not is_number(value):
-            return f"{where}.{metric} = {value!r} is not a number"
     return None
 
 
@@ -130,9 +115,9 @@ def load_job(path: Path) -> Job:
         return Job(path, overrides, result, f"status {status!r}")
     if not isinstance(result.get("closed_loop"), dict):
         return Job(path, overrides, result, f"{METRICS_FILE} has no 'closed_loop' block")
-    problem = bad_metric(result["closed_loop"])
+    problem = bad_value("closed_loop", result["closed_loop"], CLOSED_LOOP_LAYERS)
     if problem is None and "open_loop_test" in result:
-        problem = bad_open_loop(result["open_loop_test"])
+        problem = bad_value("open_loop_test", result["open_loop_test"], OPEN_LOOP_LAYERS)
     if problem:
         return Job(path, overrides, result, f"{metrics_path}: {problem}")
     return Job(path, overrides, result, "ok")

@@ -88,10 +88,9 @@ def group_jobs(status: SweepStatus, row_spec: DictConfig | dict | None) -> list[
 
 
 def _value(job: Job, split: str, level: str, metric: str) -> float | None:
-    """The job's metric, None where absent or NaN (a finished job's values are numbers: ``jobs.bad_metric`` and
-    ``jobs.bad_open_loop`` fail the job at load otherwise). A job without that closed-loop value gives its
-    open-loop test's for the Full level (a source without a world: ``open_loop_test.<split>.<metric>``, over every
-    sample of the split)."""
+    """The job's metric, None where absent or NaN (a finished job's values are numbers: ``jobs.bad_value`` fails
+    the job at load otherwise). A job without that closed-loop value gives its open-loop test's for the Full level
+    (a source without a world: ``open_loop_test.<split>.<metric>``, over every sample of the split)."""
     result = job.result or {}
     value = result.get("closed_loop", {}).get(split, {}).get(level, {}).get(metric)
     if value is None and level == "full":
