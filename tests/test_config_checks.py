@@ -104,6 +104,18 @@ def test_a_front_end_that_cannot_read_the_data_is_named(
         check_config(cfg)
 
 
+def test_a_head_horizon_that_differs_from_the_datas_is_named(tmp_path: Path) -> None:
+    """Unchecked, a head built for 10 waypoints was trained on 7-waypoint data (a shape error deep in the loss, or
+    a head whose basis no longer matched the data it was scored on)."""
+    with composed(["debug=fast", "head.horizon=10"], output_dir=tmp_path) as cfg:
+        assert int(cfg.data.horizon) == 7
+        with pytest.raises(
+            ConfigError,
+            match=r"^head\.horizon=10 differs from data\.horizon=7; set the top-level `horizon`$",
+        ):
+            check_config(cfg)
+
+
 def test_matching_front_ends_and_data_pass(tmp_path: Path) -> None:
     for overrides in (
         ["data=features", "data.source.path=features", "front_end=precomputed"],
@@ -276,6 +288,7 @@ def test_an_unknown_eval_key_and_an_execute_past_the_horizon_are_named(tmp_path:
         (["seed=abc"], r"^seed='abc': expected an integer >= 0$"),
         (["policy=expret"], r"^policy='expret': unknown; known: model, expert$"),
         (["trainer.max_epochs=0"], r"^trainer\.max_epochs=0 trains nothing"),
+        (["trainer.max_steps=0"], r"^trainer\.max_steps=0 trains nothing \(-1 or null: no limit\)$"),
         (["closed_loop=false", "eval.steps=0"], r"^eval\.steps=0: expected an integer >= 1 \(or null\)$"),
         (
             ["data=openuav"],
@@ -292,8 +305,8 @@ def test_an_unknown_eval_key_and_an_execute_past_the_horizon_are_named(tmp_path:
     ],
 )
 def test_train_names_these_before_it_fits(overrides: list[str], message: str, tmp_path: Path) -> None:
-    """seed=abc and data=openuav without a root were tracebacks; max_epochs=0 trained nothing and said it trained;
-    eval.steps=0 with closed_loop=false named head.steps at the sanity check."""
+    """seed=abc and data=openuav without a root were tracebacks; max_epochs=0 or max_steps=0 trained nothing and
+    said it trained; eval.steps=0 with closed_loop=false named head.steps at the sanity check."""
     from dynfly.train import train
 
     with (

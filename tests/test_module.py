@@ -183,3 +183,50 @@ def test_plan_builds_no_graph_and_names_zero_steps(module_and_batch) -> None:
     assert plan.shape == batch[schema.WAYPOINTS].shape and not plan.requires_grad
     with pytest.raises(ConfigError, match=r"steps=0"):
         module.plan(batch, steps=0, noise=noise)
+
+
+@pytest.mark.parametrize(("option", "interval"), [("step", "epoch"), ("cosine", "step")])
+def test_the_scheduler_steps_at_its_configured_interval(option: str, interval: str, tmp_path) -> None:
+    """``scheduler=step`` (TravelUAV's StepLR(5, 0.1), meant per epoch) was handed to Lightning with
+    ``interval="step"``: the learning rate fell tenfold every 5 optimizer steps instead of every 5 epochs."""
+    from types import SimpleNamespace
+
+    with composed(["debug=fast", f"scheduler={option}"], output_dir=tmp_path) as cfg:
+        module = build_module(cfg)
+    assert module.scheduler_interval == interval
+    module._trainer = SimpleNamespace(max_epochs=3, estimated_stepping_batches=30)
+    config = module.configure_optimizers()
+    assert config["lr_scheduler"]["interval"] == interval
+    if option == "step":
+        scheduler = config["lr_scheduler"]["scheduler"]
+        assert isinstance(scheduler, torch.optim.lr_scheduler.StepLR)
+        assert (scheduler.step_size, scheduler.gamma) == (5, 0.1)
+
+
+@pytest.mark.filterwarnings("ignore:You are trying to `self.log\\(\\)`")
+def test_validation_samples_with_the_eval_steps(module_and_batch, monkeypatch) -> None:
+    """validation_step called ``head.generate(intent)`` without ``steps=eval_steps``: val/ADE (and the best
+    checkpoint chosen on it) came from the head's default sampler steps, not the ``eval.steps`` asked for."""
+    module, batch = module_and_batch
+    module.eval_steps = 2
+    seen: list[int | None] = []
+    generate = module.head.generate
+
+    def recording(intent, steps: int | None = None, noise=None):
+        seen.append(steps)
+        return generate(intent, steps=steps, noise=noise)
+
+    monkeypatch.setattr(module.head, "generate", recording)
+    assert module.head.steps != 2  # the head's own default differs, so the spy can tell them apart
+    with torch.no_grad():
+        module.validation_step(batch, 0)
+    assert seen == [2]
+    assert module.val_error.compute()["ADE"] > 0
+
+
+@pytest.mark.parametrize(("override", "expected"), [("eval.steps=3", 3), ("eval.steps=null", None)])
+def test_build_module_takes_the_eval_steps(override: str, expected: int | None, tmp_path) -> None:
+    """build_module dropped ``eval.steps``: validation and ``plan`` sampled with the head's default steps."""
+    with composed(["debug=fast", override], output_dir=tmp_path) as cfg:
+        module = build_module(cfg)
+    assert module.eval_steps == expected

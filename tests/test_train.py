@@ -219,3 +219,43 @@ def test_lightning_messages_print_once_in_hydras_format_without_its_tips() -> No
         root.removeHandler(handler)
     assert seen == ["Seed set to 0"]
     assert all(not logging.getLogger(name).handlers for name in LIGHTNING_LOGGERS)
+
+
+class _FakeTrainer:
+    """A Trainer stand-in whose ``fit`` moves the weights on (the last epoch, after the best one) and whose
+    checkpoint callback names ``best`` and ``last`` checkpoint files."""
+
+    def __init__(self, best: str, last: str) -> None:
+        from types import SimpleNamespace
+
+        self.checkpoint_callback = SimpleNamespace(best_model_path=best, last_model_path=last)
+        self.fitted: list[tuple] = []
+
+    def fit(self, module, datamodule=None, ckpt_path=None) -> None:
+        self.fitted.append((datamodule, ckpt_path))
+        with torch.no_grad():
+            for p in module.parameters():
+                p.add_(1.0)
+
+
+def test_fit_leaves_the_best_checkpoints_weights_in_the_module(tmp_path: Path) -> None:
+    """Without loading the best checkpoint back after the fit, the closed-loop test flew the last epoch's weights
+    while metrics.json and the log named the best checkpoint."""
+    from dynfly.front_ends.precomputed import PrecomputedFrontEnd
+    from dynfly.heads import MLPHead
+    from dynfly.module import MotionModule
+    from dynfly.train import _fit
+
+    torch.manual_seed(0)
+    module = MotionModule(PrecomputedFrontEnd(8), MLPHead(8, 7, hidden_dim=8))
+    best = {k: torch.randn_like(v) for k, v in module.state_dict().items()}
+    last = {k: torch.randn_like(v) for k, v in module.state_dict().items()}
+    torch.save({"state_dict": best}, tmp_path / "best.ckpt")
+    torch.save({"state_dict": last}, tmp_path / "last.ckpt")
+    trainer = _FakeTrainer(str(tmp_path / "best.ckpt"), str(tmp_path / "last.ckpt"))
+
+    checkpoint = _fit(trainer, module, "the datamodule", "resume.ckpt")  # type: ignore[arg-type]
+    assert trainer.fitted == [("the datamodule", "resume.ckpt")]
+    assert checkpoint == str(tmp_path / "best.ckpt")
+    state = module.state_dict()
+    assert set(state) == set(best) and all(torch.equal(state[k], best[k]) for k in best)

@@ -184,3 +184,17 @@ def test_a_token_front_ends_checkpoint_exports_with_its_token_count(tmp_path):
         rtol=1e-4,
     )
     assert json.loads(extra["dynfly.json"])["inputs"]["context"] == ["B", 4, 16]
+
+
+def test_a_default_export_records_the_heads_steps(dit_ckpt, tmp_path):
+    """Exported without ``steps``, the side file recorded ``steps: null`` although the program bakes in the
+    head's own sampler steps (10 for the Spline-DiT)."""
+    layer = MotionLayer.from_checkpoint(dit_ckpt)
+    assert layer.head.steps == 10
+    out = export_mod.export(layer, tmp_path / "m.pt", format="torchscript")
+    extra = {"dynfly.json": ""}
+    program = torch.jit.load(str(out), _extra_files=extra)
+    assert json.loads(extra["dynfly.json"])["steps"] == 10
+    context, target, noise = _inputs(2)
+    expected = layer.generate(context, target, steps=10, noise=noise)
+    torch.testing.assert_close(program(context, target, noise), expected, atol=1e-5, rtol=1e-4)

@@ -85,3 +85,27 @@ def test_the_package_exposes_motion_layer_lazily():
         subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True).stdout.strip()
         == "False"
     )
+
+
+def test_a_front_end_whose_pretrained_file_is_gone_loads_from_the_checkpoint(tmp_path):
+    """A run started from ``front_end.checkpoint=pre.ckpt`` stores that path in its config: rebuilding the front-end
+    tried to read the file again and failed once it was moved or deleted, although the run's own checkpoint holds
+    every front-end weight."""
+    pre, _ = make_checkpoint(
+        tmp_path / "pre.ckpt", [*DATA, "front_end=longfly", "head=spline_dit", "loss=dyn"], seed=0
+    )
+    path, module = make_checkpoint(
+        tmp_path / "run.ckpt",
+        [*DATA, "front_end=longfly", f"front_end.checkpoint={pre}", "head=spline_dit", "loss=dyn"],
+        seed=1,
+    )
+    pretrained = torch.load(pre, map_location="cpu", weights_only=False)["state_dict"]
+    pre.unlink()
+    layer = MotionLayer.from_checkpoint(path, with_front_end=True)
+    assert layer.front_end is not None
+    loaded, trained = layer.front_end.state_dict(), module.front_end.state_dict()
+    assert set(loaded) == set(trained)
+    for key, value in trained.items():
+        torch.testing.assert_close(loaded[key], value, rtol=0, atol=0)
+    key = next(k for k, v in trained.items() if v.is_floating_point())
+    assert not torch.equal(loaded[key], pretrained[f"front_end.{key}"])  # the run's weights, not the start's
