@@ -25,6 +25,7 @@ from dynfly.data.features import FeaturesWriter
 from dynfly.data.source import SPLITS, check_split, check_splits
 from dynfly.errors import ConfigError
 from dynfly.front_ends.base import FrontEnd
+from dynfly.module_modes import evaluating
 from dynfly.motion_layer import MotionLayer
 
 log = logging.getLogger(__name__)
@@ -41,8 +42,22 @@ def export_features(
     batch_size: int = 256,
     info: dict | None = None,
 ) -> Path:
-    """Write ``front_end``'s context and predicted target for every sample of ``splits`` of ``source`` to ``out``."""
-    front_end = front_end.eval()
+    """Write ``front_end``'s context and predicted target for every sample of ``splits`` of ``source`` to ``out``
+    (the front-end run in eval mode, its own mode after)."""
+    with evaluating(front_end):
+        return _write_features(front_end, source, out, splits, horizon, history, batch_size, info)
+
+
+def _write_features(
+    front_end: FrontEnd,
+    source,
+    out: str | Path,
+    splits: list[str] | tuple[str, ...],
+    horizon: int,
+    history: int,
+    batch_size: int,
+    info: dict | None,
+) -> Path:
     writer = FeaturesWriter(out, horizon=horizon, info=info)
     for split in splits:
         check_split(split)

@@ -166,3 +166,49 @@ def test_export_of_features_keeps_their_episode_ids(tmp_path):
     torch.testing.assert_close(again.tensors[schema.CONTEXT], batch[schema.PRED_TARGET].repeat(1, 2))
     torch.testing.assert_close(again.tensors[schema.TARGET], wp[:, 4])
     assert not torch.allclose(again.tensors[schema.PRED_TARGET], again.tensors[schema.TARGET])
+
+
+class _SyntheticSource:
+    """One hand-made episode (tests/synthetic_batch.py) as every split: 31 samples with depth and history."""
+
+    name = "synthetic"
+
+    def __init__(self) -> None:
+        from synthetic_batch import make_episode
+
+        self.episode = make_episode()
+
+    def dataset(self, split, horizon, history, fraction=1.0):
+        from dynfly.data.episode import EpisodeDataset
+
+        return EpisodeDataset([self.episode], horizon=horizon, history=history)
+
+    def episodes(self, split):
+        return [self.episode]
+
+
+def test_a_direct_export_runs_a_training_mode_front_end_in_eval_mode(tmp_path: Path) -> None:
+    """export_features() given a front-end still in training mode (straight from a fit) applied its history
+    dropout: each export hid the history of a different half of the samples, so the features differed from run
+    to run and from what the front-end computes at inference."""
+    from dynfly.export_features import export_features
+    from dynfly.front_ends.longfly import LongFlyFrontEnd
+
+    torch.manual_seed(0)
+    source = _SyntheticSource()
+    front_end = LongFlyFrontEnd(context_dim=16, hidden_dim=32, history_dropout=0.5)
+    contexts = []
+    for name in ("a", "b"):
+        front_end.train()
+        out = export_features(front_end, source, tmp_path / name, ["train"], 7, 4, batch_size=8)
+        assert front_end.training  # the caller's module is left in its own mode
+        contexts.append(FeaturesSource(out).dataset("train", 7, 4).tensors[schema.CONTEXT])
+    ds = source.dataset("train", 7, 4)
+    batch = torch.utils.data.default_collate([ds[i] for i in range(len(ds))])
+    with torch.no_grad():
+        expected = front_end.eval()(batch).context
+        front_end.train()
+        dropped = front_end(batch).context  # the history dropout does change this front-end's context
+    assert not torch.allclose(dropped, expected)
+    torch.testing.assert_close(contexts[0], contexts[1], rtol=0, atol=0)
+    torch.testing.assert_close(contexts[0], expected, rtol=1e-5, atol=1e-6)

@@ -26,8 +26,7 @@ from __future__ import annotations
 import copy
 import logging
 from collections import OrderedDict
-from collections.abc import Callable, Iterator
-from contextlib import contextmanager
+from collections.abc import Callable
 
 import torch
 import torch.nn.functional as F
@@ -40,6 +39,7 @@ from dynfly.heads.graphed_sampler import GraphedSampler
 from dynfly.heads.inference import INFERENCE_DTYPES
 from dynfly.heads.layers import onednn_linear_available
 from dynfly.heads.spline_dit_net import SplineDiT
+from dynfly.module_modes import evaluating
 from dynfly.motion import bspline, flow
 from dynfly.motion.losses import DynamicAwareLoss
 from dynfly.motion.precision import autocast_off
@@ -145,7 +145,7 @@ class SplineDiTHead(TrajectoryHead):
         flow.check_solver(self.solver, steps)
         context, target = head_inputs(intent, self.context_dim)
         noise = self._initial_noise(context, noise)
-        with _evaluating(self.net):
+        with evaluating(self.net):
             if self.cuda_graph and noise.is_cuda:
                 ctrl = self._graphed(context, target, noise, steps)(context, target, noise)
             else:
@@ -160,7 +160,7 @@ class SplineDiTHead(TrajectoryHead):
         steps = self.steps if steps is None else steps
         context, target = head_inputs(intent, self.context_dim)
         noise = self._initial_noise(context, noise)
-        with _evaluating(self.net):
+        with evaluating(self.net):
             ctrl = flow.sample(lambda x, tau: self.net(x, tau, context, target), noise, steps, self.solver)
         return bspline.decode(ctrl, self.basis)
 
@@ -338,17 +338,3 @@ def _building_a_program() -> bool:
 def _weights_key(module: nn.Module) -> tuple:
     """Identity and version of every parameter: changes on in-place updates (optimiser steps, loading) and moves."""
     return tuple((p.data_ptr(), p._version) for p in module.parameters())
-
-
-@contextmanager
-def _evaluating(net: nn.Module) -> Iterator[None]:
-    """``net`` in eval mode for the block (dropout off: sampling is deterministic given the noise, on every path,
-    as the packed CPU copy always is), its own mode after; nothing to switch when it is in eval mode already."""
-    if not net.training:
-        yield
-        return
-    net.eval()
-    try:
-        yield
-    finally:
-        net.train()

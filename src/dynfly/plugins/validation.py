@@ -191,15 +191,17 @@ def _dummy_cases(
 
 @contextmanager
 def _restored(head: nn.Module) -> Iterator[None]:
-    """The head's buffers and train / eval mode as they were before the block, whatever the block did."""
+    """The head's buffers and the train / eval mode of each of its modules as they were before the block,
+    whatever the block did."""
     import torch
 
+    from dynfly.module_modes import evaluating
+
     buffers = {key: value.detach().clone() for key, value in head.named_buffers()}
-    was_training = head.training
     try:
-        yield
+        with evaluating(head):
+            yield
     finally:
-        head.train(was_training)
         with torch.no_grad():
             for key, value in head.named_buffers():
                 if key in buffers:
