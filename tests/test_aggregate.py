@@ -578,3 +578,66 @@ def test_published_numbers_stand_only_under_the_split_the_paper_reports(tmp_path
     result = aggregate(sweep, figure=False)
     assert cell(result, "fake", "MLP Head", ("test_unseen", "full", "SR")).mean == pytest.approx(23.69)
     assert math.isnan(cell(result, "fake", "MLP Head", ("test_seen", "full", "SR")).mean)
+
+
+def _rerun_lines(sweep: Path, capsys: pytest.CaptureFixture[str]) -> list[list[str]]:
+    """The commands ``--rerun-missing`` prints for ``sweep``, each split as a shell would."""
+    assert main([str(sweep), "--rerun-missing", "--no-figure"]) == 0
+    return [shlex.split(line) for line in capsys.readouterr().out.strip().splitlines()]
+
+
+def test_a_callback_without_sweep_dir_is_added_to_with_a_plus(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A sweep file whose aggregate callback names only ``_target_`` got ``hydra.callbacks.aggregate.sweep_dir=``
+    without ``+``, which Hydra refuses (no such key to override): the rerun failed before any job ran."""
+    sweep = write_sweep(tmp_path)
+    multirun = OmegaConf.load(sweep / "multirun.yaml")
+    multirun.hydra.callbacks.aggregate = {"_target_": "dynfly.aggregate.AggregateCallback"}
+    OmegaConf.save(multirun, sweep / "multirun.yaml")
+    commands = _rerun_lines(sweep, capsys)
+    assert len(commands) == 2
+    for command in commands:
+        callback = [o for o in command if "hydra.callbacks.aggregate" in o]
+        assert callback == [f"+hydra.callbacks.aggregate.sweep_dir={sweep}"]
+
+
+def test_each_rerun_command_has_a_folder_of_its_own(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Two rerun commands (a, seed 2 and b, seeds 1 and 2) wrote into one ``rerun-<time>`` folder, the second's
+    job 0 over the first's."""
+    sweep = write_sweep(tmp_path)
+    commands = _rerun_lines(sweep, capsys)
+    folders = [o.partition("=")[2] for c in commands for o in c if o.startswith("hydra.sweep.dir=")]
+    assert len(commands) == 2 and len(folders) == 2
+    assert len(set(folders)) == 2
+    assert all(Path(f).parent == sweep and Path(f).name.startswith("rerun-") for f in folders)
+
+
+def test_the_callbacks_sweep_dir_is_the_folder_aggregated(tmp_path: Path) -> None:
+    """``AggregateCallback(sweep_dir=...)`` (a rerun completing a sweep) aggregated the rerun's own folder, so the
+    completed sweep's tables were never rewritten."""
+    sweep = write_sweep(tmp_path)
+    rerun = tmp_path / "rerun-elsewhere"
+    AggregateCallback(sweep_dir=str(sweep), figure=False).on_multirun_end(
+        OmegaConf.create({"hydra": {"sweep": {"dir": str(rerun)}}})
+    )
+    summary = json.loads((sweep / "tables" / "summary.json").read_text())
+    assert (summary["expected"], summary["finished"]) == (6, 3)
+    assert (sweep / "tables" / "fake.md").exists() and not rerun.exists()
+
+
+def test_summary_json_lists_every_job_that_never_ran(tmp_path: Path) -> None:
+    """summary.json's ``missing`` kept only the first job that never ran."""
+    import shutil
+
+    sweep = write_sweep(tmp_path)
+    shutil.rmtree(sweep / "0")  # (a, seed 0) never ran either, besides (b, seed 2)
+    result = aggregate(sweep, figure=False)
+    summary = json.loads((sweep / "tables" / "summary.json").read_text())
+    assert summary["missing"] == [
+        ["+experiment=a", "seed=0", "debug=fast"],
+        ["+experiment=b", "seed=2", "debug=fast"],
+    ]
+    assert [list(o) for o in result.status.missing] == summary["missing"]

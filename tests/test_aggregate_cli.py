@@ -135,3 +135,23 @@ def test_a_misspelt_table_block_is_one_line_and_status_1(
     monkeypatch.setenv("HYDRA_FULL_ERROR", "1")
     with pytest.raises(ValueError, match="tabels"):
         main([str(sweep), "--no-figure"])
+
+
+def test_the_printed_rerun_command_quotes_a_sweep_folder_with_a_space(
+    tmp_path: Path, capsys: pytest.CaptureFixture
+) -> None:
+    """Joined with plain spaces, ``hydra.sweep.dir=.../my sweep/rerun-...`` fell apart into two arguments in the
+    shell the printed commands are piped into."""
+    import re
+
+    sweep = write_sweep(tmp_path, {0: "ok", 1: "failed"})  # seed 1 failed, seed 2 never ran
+    assert main([str(sweep), "--rerun-missing", "--no-figure"]) == 0
+    (line,) = capsys.readouterr().out.strip().splitlines()
+    command = shlex.split(line)
+    folders = [o for o in command if o.startswith("hydra.sweep.dir=")]
+    assert len(folders) == 1
+    assert re.fullmatch(
+        rf"hydra\.sweep\.dir={re.escape(str(sweep))}/rerun-\d{{4}}-\d\d-\d\d_\d\d-\d\d-\d\d-\d{{6}}-0",
+        folders[0],
+    )
+    assert command[-2:] == ["seed=2,1", "debug=fast"] and not any(o.startswith("sweep/") for o in command)

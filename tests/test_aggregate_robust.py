@@ -209,3 +209,60 @@ def test_a_misspelt_table_name_is_one_line(tmp_path: Path, field: str, value, me
     OmegaConf.save(multirun, sweep / "multirun.yaml")
     with pytest.raises(ConfigError, match=message):
         aggregate(sweep, figure=False)
+
+
+def test_a_hand_typed_list_override_counts_as_the_sweeps_job(tmp_path: Path) -> None:
+    """A rerun typed as ``eval.splits=[c, d]`` (Hydra keeps the spelling in overrides.yaml) is the sweeper's
+    ``eval.splits=[c,d]``: the overrides are compared re-spelt, or the job was foreign and still missing."""
+    sweep = write_sweep(tmp_path, with_table=False, key="eval.splits", values=("[a,b]", "[c,d]"))
+    _copy_in_a_job(sweep, "rerun-x/0", ["eval.splits=[c, d]", "seed=2", "debug=fast"])
+    status = aggregate(sweep, figure=False).status
+    assert status.missing == [] and not status.foreign
+    assert ("eval.splits=[c,d]", "seed=2", "debug=fast") in status.done
+    assert len(status.done) == 4
+
+
+def test_a_superseded_run_is_printed_with_its_folder(tmp_path: Path) -> None:
+    """Of two finished runs of one job the later one counts; the older one's folder must be named, or its numbers
+    vanish from the tables without a word."""
+    import os
+
+    sweep = write_sweep(tmp_path)
+    older = sweep / "0"
+    newer = _copy_in_a_job(sweep, "rerun-x/0", list(A0))
+    os.utime(older / "metrics.json", (1_000_000, 1_000_000))
+    os.utime(newer / "metrics.json", (2_000_000, 2_000_000))
+    result = aggregate(sweep, figure=False)
+    assert [j.path for j in result.status.duplicates] == [older]
+    assert result.status.done[A0].path == newer
+    lines = [line.strip() for line in printed(result).splitlines() if line.strip().startswith("superseded")]
+    assert lines == [f"superseded by a later run {older}"]
+
+
+def test_an_out_folder_without_write_permission_is_one_line_before_any_table(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A read-only ``--out`` (tests run as root, so the denial is simulated) must stop before the tables are
+    computed, not half way through writing them; read permission alone is not enough."""
+    import os
+
+    sweep = write_sweep(tmp_path)
+    out = tmp_path / "read-only"
+    real_access = os.access
+
+    def read_only(path, mode, *args, **kwargs) -> bool:
+        """Readable and searchable, not writable: what ``chmod a-w`` gives a user other than root."""
+        return not (Path(path) == out and mode & os.W_OK) and real_access(path, mode, *args, **kwargs)
+
+    def no_table(*args, **kwargs):
+        raise AssertionError("a table was computed before --out was checked")
+
+    monkeypatch.setattr(os, "access", read_only)
+    monkeypatch.setattr("dynfly.aggregate.run.build_table", no_table)
+    monkeypatch.delenv("HYDRA_FULL_ERROR", raising=False)
+    with pytest.raises(SystemExit) as stop:
+        main([str(sweep), "--out", str(out), "--no-figure"])
+    assert (
+        stop.value.code
+        == f"python -m dynfly.aggregate: error: --out {out}: cannot write to it: permission denied"
+    )

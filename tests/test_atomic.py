@@ -54,3 +54,47 @@ def test_a_features_export_that_stops_halfway_leaves_no_readable_folder(tmp_path
     assert not (tmp_path / "f" / MANIFEST).exists()  # the export is cut short here, before close()
     with pytest.raises(MissingFileError, match=MANIFEST):
         FeaturesSource(tmp_path / "f")
+
+
+def test_the_temporary_file_is_a_sibling_of_the_target(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A temporary file in the system temp folder made ``os.replace`` fail across file systems (a run dir on
+    another disk than /tmp); it must be ``.NAME.XXXX.tmp`` beside the file it replaces."""
+    import os
+
+    import dynfly.atomic
+
+    replaced: list[tuple[Path, Path]] = []
+    real_replace = os.replace
+
+    def recording(src, dst) -> None:
+        replaced.append((Path(src), Path(dst)))
+        real_replace(src, dst)
+
+    monkeypatch.setattr(dynfly.atomic.os, "replace", recording)
+    target = tmp_path / "run" / "metrics.json"
+    target.parent.mkdir()
+    atomic_write_text(target, "{}")
+    ((src, dst),) = replaced
+    assert dst == target and src.parent == target.parent
+    assert src.name.startswith(".metrics.json.") and src.name.endswith(".tmp")
+    assert target.read_text() == "{}" and not src.exists()
+
+
+def test_text_is_written_as_utf8_under_an_ascii_locale(tmp_path: Path) -> None:
+    """Without ``encoding="utf-8"`` the text went out in the locale's encoding: under ``LC_ALL=C`` (a bare
+    container or cron) the ↑ / ± of a table raised UnicodeEncodeError."""
+    import os
+    import subprocess
+    import sys
+
+    target = tmp_path / "table.md"
+    env = {**os.environ, "LC_ALL": "C", "LANG": "C", "PYTHONUTF8": "0", "PYTHONCOERCECLOCALE": "0"}
+    # the text as escapes: under LC_ALL=C the command line itself must be ASCII
+    code = "import sys; from dynfly.atomic import atomic_write_text; atomic_write_text(sys.argv[1], 'SR\\u2191 \\xb1')"
+    done = subprocess.run(
+        [sys.executable, "-c", code, str(target)], env=env, capture_output=True, text=True, timeout=60
+    )
+    assert done.returncode == 0, done.stderr
+    assert target.read_bytes() == "SR↑ ±".encode()

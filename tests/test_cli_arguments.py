@@ -66,3 +66,11 @@ def test_help_prints_the_usage_and_exits_0(flag: str, capsys: pytest.CaptureFixt
     with pytest.raises(SystemExit) as stop:
         key_value_arguments(["ckpt_path=a", flag], "python -m dynfly.x ckpt_path=... out=...", **KNOWN)
     assert stop.value.code == 0 and capsys.readouterr().out == "python -m dynfly.x ckpt_path=... out=...\n"
+
+
+def test_a_required_argument_given_as_null_is_still_missing() -> None:
+    """``ckpt_path=null`` passed the required check (the key is there, its value None) and failed later, far from
+    the argument."""
+    with pytest.raises(ConfigError) as error:
+        key_value_arguments(["ckpt_path=null", "out=o"], "usage", **KNOWN)
+    assert str(error.value) == "ckpt_path=... is required (--help: usage)"

@@ -148,3 +148,20 @@ def test_reported_errors_keeps_the_exception_under_hydra_full_error(monkeypatch:
     monkeypatch.setenv("HYDRA_FULL_ERROR", "1")
     with pytest.raises(ConfigError, match="x=1"), reported_errors("dynfly.train"):
         raise ConfigError("x=1")
+
+
+def test_hydra_full_error_0_keeps_the_one_line(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture
+) -> None:
+    """``HYDRA_FULL_ERROR=0`` (Hydra's own off value) gave the traceback, as if it were 1."""
+    from dynfly.cli_errors import full_error, plain_errors
+
+    monkeypatch.setenv("HYDRA_FULL_ERROR", "0")
+    assert full_error() is False
+    with pytest.raises(SystemExit) as stop, plain_errors("dynfly.export"):
+        raise ConfigError("format='tflite': unknown")
+    assert stop.value.code == "dynfly.export: error: format='tflite': unknown"
+    with pytest.raises(SystemExit) as stop, reported_errors("dynfly.train"):
+        raise ConfigError("x.y=3: too big")
+    assert stop.value.code == 1
+    assert capsys.readouterr().err == "dynfly.train: error: x.y=3: too big\n"

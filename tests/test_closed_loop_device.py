@@ -79,3 +79,15 @@ def test_a_cuda_graph_on_the_cpu_is_warned_about(caplog: pytest.LogCaptureFixtur
     caplog.clear()
     assert closed_loop_policy(_Module(cuda_graph=False), cfg, torch.device("cpu"))[1] == []
     assert not caplog.records
+
+
+def test_cuda_n_past_the_last_gpu_is_a_config_error_without_a_gpu(monkeypatch: pytest.MonkeyPatch) -> None:
+    """On a one-GPU machine ``cuda:1`` passed the check (``> n_gpus`` for ``>=``) and failed deep in the closed
+    loop; CUDA is faked so the check runs on every machine."""
+    monkeypatch.setattr(torch.cuda, "is_available", lambda: True)
+    monkeypatch.setattr(torch.cuda, "device_count", lambda: 1)
+    with pytest.raises(ConfigError) as error:
+        closed_loop_device("cuda:1")
+    assert str(error.value) == "eval.device='cuda:1': this machine has 1 CUDA device(s): cuda:0..cuda:0"
+    assert closed_loop_device("cuda:0") == torch.device("cuda:0")
+    assert closed_loop_device("cuda") == torch.device("cuda")
