@@ -10,6 +10,7 @@ from pathlib import Path
 import pytest
 import torch
 from ckpt_factory import make_checkpoint
+from omegaconf import DictConfig
 
 from dynfly.evaluate import eval_differences, evaluate
 from helpers import composed
@@ -100,3 +101,42 @@ def test_eval_device_cuda_without_cuda_is_a_config_error(fast_ckpt: Path, tmp_pa
         pytest.raises(ConfigError, match=r"eval\.device='cuda': CUDA is not available"),
     ):
         evaluate(cfg)
+
+
+class _Built(Exception):
+    """Raised by the spy once the data module is built: nothing after it is under test."""
+
+
+@pytest.mark.parametrize(
+    ("data_overrides", "seed", "n_maps"),
+    [
+        ([], 0, 3),  # no `data` given: the checkpoint's own world (debug=fast's tiny one)
+        (["+data=embedded", "data.source.seed=1"], 1, 8),  # replaced whole: data/embedded.yaml's 8 maps
+    ],
+)
+def test_a_data_override_is_the_world_the_evaluation_builds(
+    fast_ckpt: Path,
+    tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
+    data_overrides: list[str],
+    seed: int,
+    n_maps: int,
+) -> None:
+    """``run_cfg.data = cfg.data`` deleted: ``+data=embedded data.source.seed=1`` on evaluate was silently ignored
+    and the checkpoint's own world flown instead."""
+    import dynfly.build
+
+    built: list[object] = []
+    real = dynfly.build.build_datamodule
+
+    def spy(cfg: DictConfig) -> None:
+        built.append(real(cfg).source)
+        raise _Built
+
+    monkeypatch.setattr(dynfly.build, "build_datamodule", spy)
+    overrides = [f"ckpt_path={fast_ckpt}", "eval.device=cpu", *data_overrides]
+    with composed(overrides, config_name="eval", output_dir=tmp_path) as cfg, pytest.raises(_Built):
+        evaluate(cfg)
+    (source,) = built
+    assert type(source).__name__ == "EmbeddedSource"
+    assert (source.config.seed, source.config.n_maps) == (seed, n_maps)

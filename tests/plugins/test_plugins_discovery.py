@@ -17,6 +17,7 @@ from dynfly.plugins import (
     discover,
     plugin_roots,
 )
+from dynfly.plugins.catalog import catalog, discovery_problems
 from dynfly.plugins.discovery import locate_module
 
 
@@ -114,3 +115,24 @@ def test_activate_appends_each_import_root_once(tmp_path: Path) -> None:
 def test_hidden_and_private_folders_are_not_plugins(tmp_path: Path, name: str) -> None:
     (tmp_path / "root" / name / "conf").mkdir(parents=True)
     assert discover(tmp_path, {"DYNFLY_PLUGIN_PATH": str(tmp_path / "root")}).plugins == []
+
+
+@pytest.mark.parametrize("spelling", ["dotdot", "symlink"])
+def test_a_root_reached_through_dotdot_or_a_symlink_counts_once(tmp_path: Path, spelling: str) -> None:
+    """The seen-set key was ``plugin.folder``, not its resolved path: ``plugins`` and ``x/../plugins`` (or a
+    link to it) on DYNFLY_PLUGIN_PATH gave the same plugin twice, and a clash of its module and options with
+    itself."""
+    cwd = tmp_path / "repo"
+    module = unique("twice")
+    write_plugin(cwd / "plugins", "one", module, GOOD_HEAD, {"head/one.yaml": head_yaml(f"{module}.ToyHead")})
+    if spelling == "dotdot":
+        (cwd / "x").mkdir()
+        again = cwd / "x" / ".." / "plugins"
+    else:
+        again = tmp_path / "link"
+        again.symlink_to(cwd / "plugins", target_is_directory=True)
+    found = discover(cwd, {"DYNFLY_PLUGIN_PATH": str(again)})
+    assert [(p.name, p.source, p.folder) for p in found.plugins] == [
+        ("one", SOURCE_FOLDER, cwd / "plugins" / "one")
+    ]
+    assert discovery_problems(found, catalog(found)) == []

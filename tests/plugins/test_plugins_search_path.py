@@ -16,10 +16,18 @@ from hydra import compose, initialize_config_dir
 from hydra.core.config_search_path import SearchPathElement
 from hydra.core.global_hydra import GlobalHydra
 from hydra.utils import instantiate
-from plugin_fixtures import head_yaml, unique, write_installed_plugin, write_toy_plugin
+from plugin_fixtures import (
+    GOOD_HEAD,
+    head_yaml,
+    unique,
+    write_installed_plugin,
+    write_plugin,
+    write_toy_plugin,
+)
 
 from dynfly.plugins import PluginWarning, instantiate_head
 from dynfly.plugins.search_path import PROVIDER_PREFIX
+from helpers import composed
 from hydra_plugins.dynfly_searchpath import belongs_to_dynfly
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
@@ -214,3 +222,24 @@ def test_hook_is_cheap_and_inert_for_other_apps_in_a_fresh_process(tmp_path: Pat
     assert active["torch"] is False and active["dynfly_plugins"] is True
     assert active["path_added"] == [str((tmp_path / "root" / "toy").resolve())]
     assert f"{PROVIDER_PREFIX}:toy" in active["providers"]
+
+
+def test_a_plugin_option_named_like_a_built_in_one_loses_to_it_and_is_warned_about(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """``search_path.append`` -> ``prepend``: a plugin's head/mlp.yaml came before dynfly's own conf and silently
+    replaced the built-in ``head=mlp`` of every run."""
+    module = unique("clash")
+    root = tmp_path / "root"
+    plugin = write_plugin(root, "clash", module, GOOD_HEAD, {"head/mlp.yaml": head_yaml(f"{module}.ToyHead")})
+    monkeypatch.setenv("DYNFLY_PLUGIN_PATH", str(root))
+    with (
+        pytest.warns(PluginWarning, match="head option 'mlp' is provided 2 times") as caught,
+        composed(["head=mlp"]) as cfg,
+    ):
+        providers = [e.provider for e in GlobalHydra.instance().config_loader().get_search_path().get_path()]
+    assert cfg.head._target_ == "dynfly.heads.MLPHead" and cfg.head.layers == 2  # conf/head/mlp.yaml's
+    assert providers.index(f"{PROVIDER_PREFIX}:clash") > providers.index("main")
+    (message,) = [str(w.message) for w in caught if "head option 'mlp'" in str(w.message)]
+    assert "built-in (" in message and message.index("built-in (") < message.index("plugin 'clash'")
+    assert f"plugin 'clash' (DYNFLY_PLUGIN_PATH: {plugin / 'conf' / 'head' / 'mlp.yaml'})" in message

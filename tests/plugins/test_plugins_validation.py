@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
 import torch
 from omegaconf import OmegaConf
-from plugin_fixtures import GOOD_HEAD, head_yaml, unique, write_plugin
+from plugin_fixtures import GOOD_HEAD, head_yaml, unique, write_plugin, write_toy_plugin
 
 from dynfly.heads import MLPHead
 from dynfly.motion.losses import DynamicAwareLoss
@@ -229,3 +232,43 @@ def test_the_front_end_contract_names_what_a_plugin_front_end_lacks() -> None:
     with pytest.raises(PluginError, match=r"ZeroWidth\.context_dim = 0; expected a positive int"):
         check_front_end(zero_width, "origin")
     check_front_end(good, "origin")  # passes
+
+
+REPO_ROOT = Path(__file__).resolve().parents[2]
+#: a plugin head whose constructor raises
+REFUSES = GOOD_HEAD.replace(
+    "        super().__init__()\n",
+    "        super().__init__()\n        raise ValueError('toy head refuses')\n",
+)
+
+
+def test_train_reports_a_plugin_head_that_cannot_be_built_in_one_line(tmp_path: Path) -> None:
+    """PluginError dropped from cli_errors.user_errors(): a plugin head whose constructor raises ended
+    ``dynfly.train`` in a traceback instead of the one ``dynfly.train: error:`` line naming the plugin."""
+    plugin, module = write_toy_plugin(tmp_path / "root", code=REFUSES)
+    env = {**os.environ, "DYNFLY_PLUGIN_PATH": str(tmp_path / "root")}
+    env.pop("HYDRA_FULL_ERROR", None)
+    run_dir = tmp_path / "run"
+    done = subprocess.run(
+        [sys.executable, "-m", "dynfly.train", "head=toy", "debug=fast", f"hydra.run.dir={run_dir}"],
+        cwd=REPO_ROOT,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert done.returncode == 1, done.stderr[-3000:]
+    assert "Traceback" not in done.stdout + done.stderr
+    (line,) = done.stderr.strip().splitlines()
+    assert line.startswith(f"dynfly.train: error: plugin 'toy' (DYNFLY_PLUGIN_PATH: {plugin}), file ")
+    assert f"config head=toy ({plugin / 'conf' / 'head' / 'toy.yaml'})" in line
+    raise_line = REFUSES.splitlines().index("        raise ValueError('toy head refuses')") + 1
+    assert line.endswith(
+        f"constructing {module}.ToyHead failed: ValueError: toy head refuses "
+        f"(at {plugin / (module + '.py')}, line {raise_line})"
+    )
+    assert (
+        f"[dynfly.train][ERROR] - {line.removeprefix('dynfly.train: error: ')}"
+        in (run_dir / "train.log").read_text()
+    )
+    assert not (run_dir / "metrics.json").exists()

@@ -142,3 +142,52 @@ def test_the_package_search_path_is_available() -> None:
     source = ImportlibResourcesConfigSource(provider="test", path="pkg://dynfly.conf")
     assert source.available(), "pkg://dynfly.conf is not a package: add an empty conf/__init__.py"
     assert source.is_config("train")
+
+
+def _paper_specs() -> list[tuple[str, dict]]:
+    """``(sweep name, table spec)`` of every table of every shipped sweep file that names a published table."""
+    found = []
+    for name in sorted(EXPECTED):
+        table = OmegaConf.to_container(compose_sweep(name).dynfly_table, resolve=False)
+        found += [(name, spec) for spec in table.get("tables") or [] if spec.get("paper")]
+    return found
+
+
+def test_a_paper_table_reads_the_split_the_paper_reports() -> None:
+    """components.yaml's ``splits: [test_unseen]`` -> ``[test_seen]`` measured the component ablation on another
+    split than its published rows, which the table then left blank (the published block shows only its own split)."""
+    specs = _paper_specs()
+    assert {spec["paper"] for _, spec in specs} == set(PAPER_TABLES)  # every published table has a sweep
+    for name, spec in specs:
+        assert spec["splits"] == [PAPER_TABLES[spec["paper"]].split], (name, spec["key"])
+
+
+def test_a_paper_table_shows_every_published_column() -> None:
+    """data_fraction.yaml's metrics lost OSR: the Test Seen table printed three of the paper's four columns. Each
+    table naming a published one has its metrics in the paper's order, and its difficulties (compatibility: Full
+    only)."""
+    for name, spec in _paper_specs():
+        paper = PAPER_TABLES[spec["paper"]]
+        assert spec["metrics"] == list(paper.metrics), (name, spec["key"])
+        assert spec.get("difficulties", ["full", "easy", "hard"]) == list(paper.difficulties), (
+            name,
+            spec["key"],
+        )
+
+
+def test_a_row_stating_a_training_fraction_trains_on_it() -> None:
+    """data_fraction.yaml's 25% and 100% row selectors swapped: the row labelled 25% showed the run on all the
+    training episodes. Every row whose label states a percentage composes to that data.fraction."""
+    checked = []
+    for name in sorted(EXPECTED):
+        for label, selector in OmegaConf.to_container(compose_sweep(name).dynfly_table.rows).items():
+            stated = re.search(r"(\d+(?:\.\d+)?)%", label)
+            if stated is None:
+                continue
+            cfg = compose_sweep(name, [*(f"{key}={value}" for key, value in selector.items()), "seed=0"])
+            assert cfg.data.fraction == float(stated.group(1)) / 100, (name, label)
+            checked.append((name, label))
+    assert checked == [
+        ("data_fraction", "DynFly (25% Training Data)"),
+        ("data_fraction", "DynFly (100% Training Data)"),
+    ]
