@@ -45,48 +45,37 @@ def export_features(
     """Write ``front_end``'s context and predicted target for every sample of ``splits`` of ``source`` to ``out``
     (the front-end run in eval mode, its own mode after)."""
     with evaluating(front_end):
-        return _write_features(front_end, source, out, splits, horizon, history, batch_size, info)
-
-
-def _write_features(
-    front_end: FrontEnd,
-    source,
-    out: str | Path,
-    splits: list[str] | tuple[str, ...],
-    horizon: int,
-    history: int,
-    batch_size: int,
-    info: dict | None,
-) -> Path:
-    writer = FeaturesWriter(out, horizon=horizon, info=info)
-    for split in splits:
-        check_split(split)
-        ds = source.dataset(split, horizon, history, 1.0)
-        if len(ds) == 0:
-            log.warning("export_features: split %s of source %s has no samples; skipped", split, source.name)
-            continue
-        episodes = getattr(ds, "episodes", None) or source.episodes(split)
-        # a features dataset names its episodes itself; a source without any names them by index, as far as seen
-        ids = [e.episode_id for e in episodes] or list(getattr(ds, "episode_ids", []))
-        by_index = not ids
-        for batch in DataLoader(ds, batch_size=batch_size, shuffle=False):
-            intent = front_end(batch)
-            n = batch[schema.TARGET].shape[0]
-            if by_index:
-                ids += [str(i) for i in range(len(ids), int(batch[schema.EPISODE].max()) + 1)]
-            writer.add(
-                split,
-                {
-                    schema.CONTEXT: intent.context.float(),
-                    schema.PRED_TARGET: intent.target.float().reshape(n, 3),
-                    schema.WAYPOINTS: batch[schema.WAYPOINTS].float(),
-                    schema.TARGET: batch[schema.TARGET].float(),
-                    schema.EPISODE: batch[schema.EPISODE].long(),
-                    schema.FRAME: batch[schema.FRAME].long(),
-                },
-                ids,
-            )
-    return writer.close()
+        writer = FeaturesWriter(out, horizon=horizon, info=info)
+        for split in splits:
+            check_split(split)
+            ds = source.dataset(split, horizon, history, 1.0)
+            if len(ds) == 0:
+                log.warning(
+                    "export_features: split %s of source %s has no samples; skipped", split, source.name
+                )
+                continue
+            episodes = getattr(ds, "episodes", None) or source.episodes(split)
+            # a features dataset names its episodes itself; a source without names them by index, as far as seen
+            ids = [e.episode_id for e in episodes] or list(getattr(ds, "episode_ids", []))
+            by_index = not ids
+            for batch in DataLoader(ds, batch_size=batch_size, shuffle=False):
+                intent = front_end(batch)
+                n = batch[schema.TARGET].shape[0]
+                if by_index:
+                    ids += [str(i) for i in range(len(ids), int(batch[schema.EPISODE].max()) + 1)]
+                writer.add(
+                    split,
+                    {
+                        schema.CONTEXT: intent.context.float(),
+                        schema.PRED_TARGET: intent.target.float().reshape(n, 3),
+                        schema.WAYPOINTS: batch[schema.WAYPOINTS].float(),
+                        schema.TARGET: batch[schema.TARGET].float(),
+                        schema.EPISODE: batch[schema.EPISODE].long(),
+                        schema.FRAME: batch[schema.FRAME].long(),
+                    },
+                    ids,
+                )
+        return writer.close()
 
 
 PROG = "dynfly.export_features"
