@@ -212,3 +212,17 @@ def test_a_figure_at_another_level_draws_the_full_one(tmp_path: Path, monkeypatc
         result.notes[-1]
         == "figure: its jobs ran an open-loop test alone, so it draws the Full level in place of hard"
     )
+
+
+def test_jobs_without_any_loop_test_are_not_said_to_be_tabulated_open_loop(tmp_path: Path) -> None:
+    """closed_loop=false on a source with a world leaves neither block: the note must not claim the tables show
+    an open-loop test they do not have (it did whenever every finished job lacked a closed loop)."""
+    sweep = write_sweep(tmp_path)
+    for metrics in sweep.glob("*/metrics.json"):
+        result = json.loads(metrics.read_text())
+        if result.get("status") == "ok":
+            result["closed_loop"] = {}
+            metrics.write_text(json.dumps(result))
+    text = printed(aggregate(sweep, figure=False))
+    assert "no closed-loop results in 3 of the finished jobs" in text
+    assert "the tables show their open-loop test" not in text

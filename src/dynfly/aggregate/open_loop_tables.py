@@ -21,10 +21,16 @@ OPEN_LOOP_TEST_METRICS: tuple[str, ...] = (*OPEN_LOOP_METRICS, *QUALITY_METRICS)
 OPEN_LOOP_TABLE_METRICS: tuple[str, ...] = (*OPEN_LOOP_METRICS, "SmoothMean", "TurnMean")
 
 
+def without_closed_loop(jobs: Sequence[Job]) -> list[Job]:
+    """The finished ``jobs`` whose results hold no closed-loop report (the tables read nothing from them)."""
+    return [j for j in jobs if j.ok and not (j.result or {}).get("closed_loop")]
+
+
 def open_loop_only(jobs: Sequence[Job]) -> bool:
     """True when no finished job of ``jobs`` has a closed-loop report and one at least has an open-loop test."""
-    finished = [j.result or {} for j in jobs if j.ok]
-    return not any(r.get("closed_loop") for r in finished) and any(r.get("open_loop_test") for r in finished)
+    finished = [j for j in jobs if j.ok]
+    open_loop = without_closed_loop(finished)
+    return len(open_loop) == len(finished) and any((j.result or {}).get("open_loop_test") for j in open_loop)
 
 
 def open_loop_metrics(named: Sequence[str] | None) -> tuple[list[str], list[str]]:

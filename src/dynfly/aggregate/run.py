@@ -17,6 +17,7 @@ from omegaconf.errors import OmegaConfBaseException
 from rich.markup import escape
 
 from dynfly.aggregate.jobs import Job, SweepStatus, find_jobs, sweep_status, yaml_problem
+from dynfly.aggregate.open_loop_tables import open_loop_only, without_closed_loop
 from dynfly.aggregate.overrides import expected_jobs
 from dynfly.aggregate.rerun import rerun_commands
 from dynfly.aggregate.tables import build_table, figure_spec, group_jobs, render_figure, table_specs
@@ -113,11 +114,6 @@ def aggregate(
     return Aggregate(sweep_dir, status, tables, written, rerun, notes)
 
 
-def without_closed_loop(jobs: Sequence[Job]) -> list[Job]:
-    """The finished ``jobs`` whose results hold no closed-loop report (the tables read nothing from them)."""
-    return [j for j in jobs if not (j.result or {}).get("closed_loop")]
-
-
 def _dataset_name(multirun: DictConfig, config: DictConfig | None, jobs: Sequence[Job]) -> str:
     """The sweep table's ``dataset``, else the sweep's ``data`` choice, else the one its jobs report (an
     ``evaluate`` sweep's checkpoints), else "unknown data"."""
@@ -197,7 +193,7 @@ def print_aggregate(result: Aggregate, console: Any = None) -> None:
     if open_loop:
         what = (
             "the tables show their open-loop test (`open_loop_test` in metrics.json) at the Full level"
-            if len(open_loop) == len(finished)
+            if open_loop_only(finished)
             else "their closed-loop cells are empty; their open-loop test (`open_loop_test` in metrics.json) "
             "fills the Full ADE / FDE / quality cells"
         )
