@@ -174,6 +174,19 @@ def test_an_open_loop_value_fills_the_full_level_alone(tmp_path: Path) -> None:
     assert full.n == 1 and hard.n == 0
 
 
+def test_a_closed_loop_value_that_is_nan_stays_empty(tmp_path: Path) -> None:
+    """A job with a closed-loop report whose SmoothMean is NaN (written as null) shows an empty cell there, not its
+    open-loop test's SmoothMean of the plans (another quantity under the same name)."""
+    sweep = write_sweep(tmp_path)
+    as_open_loop_jobs(sweep)
+    job = next(j for j in aggregate(sweep, figure=False).status.done.values())
+    column = ("test_seen", "full", "SmoothMean")
+    assert measured_cell([job], column)[0].n == 1  # no closed loop: the open-loop test's value
+    job.result["closed_loop"] = {"test_seen": {"full": {"SR": 50.0, "SmoothMean": None}}}
+    assert measured_cell([job], column)[0].n == 0
+    assert measured_cell([job], ("test_seen", "full", "SR"))[1] == [50.0]
+
+
 def test_a_failed_jobs_closed_loop_block_does_not_make_the_sweep_closed_loop(tmp_path: Path) -> None:
     """Only finished jobs decide whether a sweep ran an open-loop test alone: a failed job that still wrote a
     closed-loop block (a bad value in it) must not switch the tables back to empty closed-loop columns."""

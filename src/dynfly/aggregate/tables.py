@@ -89,12 +89,17 @@ def group_jobs(status: SweepStatus, row_spec: DictConfig | dict | None) -> list[
 
 def _value(job: Job, split: str, level: str, metric: str) -> float | None:
     """The job's metric, None where absent or NaN (a finished job's values are numbers: ``jobs.bad_value`` fails
-    the job at load otherwise). A job without that closed-loop value gives its open-loop test's for the Full level
-    (a source without a world: ``open_loop_test.<split>.<metric>``, over every sample of the split)."""
+    the job at load otherwise). A job without a closed-loop report gives its open-loop test's for the Full level
+    (a source without a world: ``open_loop_test.<split>.<metric>``, over every sample of the split); a closed-loop
+    value that is absent or NaN stays empty, never an open-loop one (SmoothMean of flown paths vs of plans)."""
     result = job.result or {}
-    value = result.get("closed_loop", {}).get(split, {}).get(level, {}).get(metric)
-    if value is None and level == "full":
+    closed_loop = result.get("closed_loop")
+    if closed_loop:
+        value = closed_loop.get(split, {}).get(level, {}).get(metric)
+    elif level == "full":
         value = result.get("open_loop_test", {}).get(split, {}).get(metric)
+    else:
+        value = None
     if value is None:
         return None
     value = float(value)
