@@ -3,33 +3,95 @@ a uint8 lookup table kernel, and :func:`split_over_threads` to spread a kernel's
 
 from __future__ import annotations
 
+import contextlib
+import functools
+import hashlib
 import itertools
 import os
 import threading
+import types
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
 from typing import Any
 
 import numba
 import numpy as np
 import torch
+from numba.core.caching import FunctionCache
+from numba.core.dispatcher import Dispatcher
 
 
 def njit_cached(
     fastmath: bool | set[str] = False, inline: str = "never"
 ) -> Callable[[Callable[..., Any]], Callable[..., Any]]:
-    """``numba.njit(cache=True, nogil=True)``; where numba finds no writable cache directory, compiled per process.
-    ``inline="always"`` inlines a helper into the compiled functions that call it (so that the compiler sees its
-    callers' constant loop counts)."""
+    """``numba.njit(nogil=True)`` cached on disk by :class:`KernelCache` (numba's cache, also keyed by what the
+    kernel calls and reads from other modules); where numba finds no writable cache directory, compiled per
+    process. ``inline="always"`` inlines a helper into the compiled functions that call it (so that the compiler
+    sees its callers' constant loop counts)."""
 
     def wrap(fn: Callable[..., Any]) -> Callable[..., Any]:
-        options = {"nogil": True, "fastmath": fastmath, "inline": inline}
-        try:
-            return numba.njit(cache=True, **options)(fn)
-        except RuntimeError:  # no writable cache location next to the source
-            return numba.njit(cache=False, **options)(fn)
+        kernel = numba.njit(cache=False, nogil=True, fastmath=fastmath, inline=inline)(fn)
+        with contextlib.suppress(RuntimeError):  # RuntimeError: no writable cache location near the source
+            kernel._cache = KernelCache(fn)  # what numba.njit(cache=True) sets, with the wider key
+        return kernel
 
     return wrap
+
+
+class KernelCache(FunctionCache):
+    """numba's on-disk cache of one kernel, its key widened by :func:`dependency_digest`.
+
+    numba keys a cached kernel by its own bytecode and checks only its own file's timestamp, while the compiled
+    kernels it calls (inlined or linked into it) and the constants it reads from other modules are frozen into
+    the cached machine code: an edit to the ray caster's slab test left the renderer's cached kernels computing
+    with the old one until the cache was deleted."""
+
+    def _index_key(self, sig: Any, codegen: Any) -> tuple:
+        return (*super()._index_key(sig, codegen), dependency_digest(self._py_func))
+
+
+def dependency_digest(fn: Callable[..., Any]) -> str:
+    """SHA-256 over what ``fn``'s code reads through its globals, followed into the compiled kernels it calls: the
+    source files of those kernels and of the project's modules it names, and the values of the numbers, strings,
+    tuples and arrays it reads (numba freezes them into the machine code)."""
+    hasher, seen = hashlib.sha256(), set()
+
+    def visit(code: types.CodeType, namespace: dict) -> None:
+        for name in code.co_names:
+            value = namespace.get(name)
+            if isinstance(value, Dispatcher) and id(value) not in seen:
+                seen.add(id(value))
+                hasher.update(_file_digest(value.py_func.__code__.co_filename))
+                visit(value.py_func.__code__, value.py_func.__globals__)
+            elif isinstance(value, types.ModuleType) and value.__name__.split(".")[0] == __package__:
+                hasher.update(_file_digest(value.__file__ or ""))
+            elif isinstance(value, np.ndarray):
+                hasher.update(f"{name}={value.dtype}{value.shape}".encode() + value.tobytes())
+            elif _plain(value):
+                hasher.update(f"{name}={value!r}".encode())
+        for const in code.co_consts:
+            if isinstance(const, types.CodeType):  # nested functions and comprehensions
+                visit(const, namespace)
+
+    visit(fn.__code__, fn.__globals__)
+    return hasher.hexdigest()
+
+
+def _plain(value: object) -> bool:
+    """A number, string or tuple of them: a value whose ``repr`` is the same in every process."""
+    if isinstance(value, tuple):
+        return all(_plain(v) for v in value)
+    return isinstance(value, (bool, int, float, complex, str, bytes, np.generic))
+
+
+@functools.cache
+def _file_digest(path: str) -> bytes:
+    """SHA-256 of a source file's bytes (empty where it cannot be read: a kernel defined outside a file)."""
+    try:
+        return hashlib.sha256(Path(path).read_bytes()).digest()
+    except OSError:
+        return b""
 
 
 @njit_cached()

@@ -228,7 +228,8 @@ def _cast_tiles(oz, dirs, rel, labels, count, lists, inv, best, slot):  # pragma
 @njit_cached(inline="always")
 def _pixel(distance, planar, slot, far):  # pragma: no cover - compiled
     """``(planar depth, class, inside)`` of a ray that first hit ``slot`` (a label, ``GROUND_SLOT`` or ``NO_SLOT``)
-    at ``distance`` along it: depth ``far`` and class ``SEMANTIC_NONE`` where nothing is closer than ``far``."""
+    at ``distance`` along it: depth ``far`` and class ``SEMANTIC_NONE`` where nothing is within ``far`` (a hit at
+    exactly ``far`` counts)."""
     z = distance * planar
     inside = z <= far
     cls = (slot & _CLASS_MASK) if slot >= 0 else (SEMANTIC_GROUND if slot == GROUND_SLOT else 0)
