@@ -122,7 +122,7 @@ def test_smoke_cli_writes_every_row(tmp_path: Path, session_tmp: Path):
 
 
 def test_quality_section_reports_every_solver_and_step_count():
-    settings = BenchSettings.smoke_run(quality=True)
+    settings = BenchSettings.smoke_run(quality=True, quality_val_samples=16)  # the validation split has 31
     rows = [r.to_dict() for r in run_sections(["quality"], settings, log=lambda _m: None)]
     _check_rows(rows)
     expected = {
@@ -132,6 +132,9 @@ def test_quality_section_reports_every_solver_and_step_count():
     assert all(r["unit"] == "m ADE" for r in rows)
     for r in rows:  # the closed-loop test's splits, their first episodes, SR the mean of the episodes'
         d = r["details"]
+        assert (
+            d["val_samples"] == settings.quality_val_samples
+        )  # ADE over exactly these, not whole batches of 64
         assert d["episodes"] == settings.quality_episodes * len(settings.quality_splits)
         assert (
             set(d["SR_by_split"]) == set(settings.quality_splits)

@@ -1,10 +1,11 @@
 """Section 7: peak memory of the default training step and of batch-1 and large-batch sampling.
 
 Each job runs in a fresh subprocess (``python -m dynfly.bench.memory JOB SETTINGS_JSON``) so its peak is its own:
-``peak_rss`` is the process's maximum resident set (``VmHWM``), ``delta`` that peak minus the RSS just before
-the measured call (imports, model and inputs already built), and ``cuda_peak`` ``torch.cuda.max_memory_allocated``
-where a CUDA device runs the job. With ``memory_subprocess=False`` the jobs run in-process and only deltas over
-the current RSS are meaningful (the report says which).
+``peak_rss`` is the process's maximum resident set (``VmHWM``), ``delta`` the peak during the measured call minus
+the RSS just before it (imports, model and inputs already built; the peak is restarted there where Linux allows),
+and ``cuda_peak`` ``torch.cuda.max_memory_allocated`` where the job runs on a CUDA device (the sampling jobs on a
+CUDA machine; the training step runs on the CPU, as the training section's). With ``memory_subprocess=False`` the
+jobs run in-process and only the deltas are meaningful (the report says which).
 """
 
 from __future__ import annotations
@@ -45,8 +46,18 @@ def peak_rss_bytes() -> int:
     return int(peak if sys.platform == "darwin" else peak * 1024)
 
 
-def _prepare(job: str, s: BenchSettings) -> Callable[[], object]:
-    """Everything a job needs built up front; returns the measured call."""
+def reset_peak_rss() -> bool:
+    """Restart the process's peak resident set at the current one (Linux: ``5`` written to
+    ``/proc/self/clear_refs``); False where that cannot be done, the peak then keeping earlier highs."""
+    try:
+        Path("/proc/self/clear_refs").write_text("5")
+    except OSError:
+        return False
+    return True
+
+
+def _prepare(job: str, s: BenchSettings) -> tuple[Callable[[], object], torch.device]:
+    """Everything a job needs built up front; returns the measured call and the device it runs on."""
     if job == "train_step":
         from dynfly.bench.config import compose_train
         from dynfly.bench.training import PlainSteps, materialise_batches
@@ -63,36 +74,45 @@ def _prepare(job: str, s: BenchSettings) -> Callable[[], object]:
                 warnings.simplefilter("ignore")
                 steps.step(batch, 0)
 
-        return step
+        return step, torch.device("cpu")
     if job in ("sample_batch1", "sample_large"):
         from dynfly.bench.sampling import paper_head, sampler_inputs
 
         batch = 1 if job == "sample_batch1" else s.large_batch
-        device = "cuda" if torch.cuda.is_available() else "cpu"
+        device = torch.device("cuda" if torch.cuda.is_available() else "cpu")
         head = paper_head(s).to(device)
         intent, noise = sampler_inputs(s, batch, device)
-        return lambda: head.generate(intent, steps=s.sampler_steps, noise=noise)
+        return lambda: head.generate(intent, steps=s.sampler_steps, noise=noise), device
     raise ValueError(f"memory job must be one of {JOBS}, got {job!r}")
 
 
-def measure_job(job: str, s: BenchSettings) -> dict[str, float | None]:
-    """Build the job, then run it once and read the peaks (bytes)."""
-    fn = _prepare(job, s)
-    if torch.cuda.is_available():
-        torch.cuda.synchronize()
-        torch.cuda.reset_peak_memory_stats()
+#: the fields of a job's result that are bytes (None: not measured)
+BYTE_FIELDS: tuple[str, ...] = ("peak_rss", "before_rss", "delta", "cuda_peak")
+
+
+def measure_job(job: str, s: BenchSettings) -> dict[str, float | bool | None]:
+    """Build the job, then run it once and read the peaks (:data:`BYTE_FIELDS`, bytes); ``call_peak`` says
+    whether ``delta`` is the call's own (the process's peak could be restarted before it)."""
+    fn, device = _prepare(job, s)
+    on_cuda = device.type == "cuda"
+    if on_cuda:
+        torch.cuda.synchronize(device)
+        torch.cuda.reset_peak_memory_stats(device)
+    built_peak = peak_rss_bytes()  # imports, model and inputs
+    call_peak_only = reset_peak_rss()
     before = rss_bytes()
     fn()
     cuda_peak = None
-    if torch.cuda.is_available():
-        torch.cuda.synchronize()
-        cuda_peak = float(torch.cuda.max_memory_allocated())
-    peak = peak_rss_bytes()
+    if on_cuda:
+        torch.cuda.synchronize(device)
+        cuda_peak = float(torch.cuda.max_memory_allocated(device))
+    call_peak = max(peak_rss_bytes(), rss_bytes())  # VmHWM is sampled: it may lag the current RSS
     return {
-        "peak_rss": float(peak),
+        "peak_rss": float(max(built_peak, call_peak)),
         "before_rss": float(before),
-        "delta": float(max(peak, rss_bytes()) - before),
+        "delta": float(call_peak - before),
         "cuda_peak": cuda_peak,
+        "call_peak": call_peak_only,
     }
 
 
@@ -109,7 +129,7 @@ def settings_from_json(text: str) -> BenchSettings:
     return BenchSettings(**{k: tuple(v) if isinstance(v, list) else v for k, v in raw.items()})
 
 
-def run_job_subprocess(job: str, s: BenchSettings, timeout: float = 600.0) -> dict[str, float | None]:
+def run_job_subprocess(job: str, s: BenchSettings, timeout: float = 600.0) -> dict[str, float | bool | None]:
     """Run :func:`measure_job` in a fresh interpreter; its last stdout line is the JSON result."""
     env = dict(os.environ)
     src = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
@@ -137,16 +157,18 @@ def run(s: BenchSettings) -> list[Row]:
     for job in JOBS:
         result = run_job_subprocess(job, s) if s.memory_subprocess else measure_job(job, s)
         value = result["peak_rss"] if s.memory_subprocess else result["delta"]
-        details = {k: (None if v is None else v / 1e6) for k, v in result.items()}
-        details = {f"{k}_mb": v for k, v in details.items()}
-        details["measured_in"] = how
+        details: dict = {f"{k}_mb": None if result[k] is None else result[k] / 1e6 for k in BYTE_FIELDS}
+        details["measured_in"], details["delta_is_the_calls_own"] = how, bool(result["call_peak"])
+        note = f"delta over pre-call RSS {details['delta_mb']:.1f} MB ({how})"
+        if not result["call_peak"]:
+            note += "; the process's peak could not be restarted: the delta may hold earlier highs"
         rows.append(
             Row(
                 SECTION,
                 f"{labels[job]} peak RSS" if s.memory_subprocess else f"{labels[job]} RSS delta",
                 value / 1e6,
                 "MB",
-                note=f"delta over pre-call RSS {details['delta_mb']:.1f} MB ({how})",
+                note=note,
                 details=details,
             )
         )

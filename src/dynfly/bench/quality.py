@@ -76,11 +76,9 @@ def run(s: BenchSettings) -> list[Row]:
         origin = f"no --ckpt: a tiny model trained {s.quality_train_seconds:g} s ({steps} steps)"
     module.eval()
     datamodule = build_datamodule(cfg)
-    val = []
-    for batch in torch.utils.data.DataLoader(datamodule.dataset("val"), batch_size=64):
-        val.append(batch)
-        if sum(b[schema.TARGET].shape[0] for b in val) >= s.quality_val_samples:
-            break
+    dataset = datamodule.dataset("val")
+    first = torch.utils.data.Subset(dataset, range(min(s.quality_val_samples, len(dataset))))
+    val = list(torch.utils.data.DataLoader(first, batch_size=64))
     source = datamodule.source
     world = source.world()
     max_steps = int(cfg.eval.max_steps) if s.quality_max_steps is None else s.quality_max_steps
@@ -109,7 +107,12 @@ def run(s: BenchSettings) -> list[Row]:
                 latency = measure(
                     lambda one=one, steps=steps: module.plan(one, steps=steps), repeats=s.repeats
                 ).seconds
-            details = {"ADE_m": ade, "batch1_latency_ms": latency * 1e3, "origin": origin}
+            details = {
+                "ADE_m": ade,
+                "val_samples": len(first),
+                "batch1_latency_ms": latency * 1e3,
+                "origin": origin,
+            }
             note = f"batch-1 {latency * 1e3:.2f} ms"
             if world is not None:
                 torch.manual_seed(0)
