@@ -56,3 +56,21 @@ def test_split_raises_what_a_part_raised():
 
     with pytest.raises(RuntimeError, match="part 0-50 failed"):
         split_over_threads(run, 100, min_items=8, threads=2)
+
+
+@pytest.mark.parametrize("dtype", [np.float64, np.uint8, np.int32])
+def test_lookup_returns_the_tables_dtype_and_exact_values(dtype: type) -> None:
+    """``lookup_uint8(table, codes)`` is ``table[codes]`` exactly, in the table's dtype (not rounded through
+    float32: ``1 + 2^-40`` survives in float64, large int32 values stay integers)."""
+    if dtype is np.float64:
+        table = 1.0 + np.arange(256) * 2.0**-40
+    elif dtype is np.uint8:
+        table = (255 - np.arange(256)).astype(np.uint8)
+    else:
+        table = (np.arange(256) * 16_777_259 - 2**31 + 7).astype(np.int64).clip(-(2**31), 2**31 - 1)
+    table = table.astype(dtype)
+    codes = np.random.default_rng(0).integers(0, 256, (4, 3, 5), dtype=np.uint8)
+    codes.flat[:2] = [0, 255]
+    out = lookup_uint8(table, codes)
+    assert out.dtype == table.dtype and out.shape == codes.shape
+    np.testing.assert_array_equal(out, table[codes])

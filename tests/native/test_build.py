@@ -86,3 +86,15 @@ def test_the_build_key_covers_the_source_its_headers_and_the_command() -> None:
     assert key != build.build_key(b"int f(void);", {"b.h": b"#define A 1"}, command)  # its name
     assert key != build.build_key(b"int f(void);", {"a.h": b"#define A 1"}, [*command, "-mfma"])
     assert key != build.build_key(b"int g(void);", {"a.h": b"#define A 1"}, command)
+
+
+def test_the_amx_build_needs_every_amx_flag(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The AMX flavour is built only where ``/proc/cpuinfo`` lists all of tile, bf16 tiles and AVX512-BF16/BW/VL."""
+    from dynfly.native import small_rows
+
+    everything = frozenset({"avx512f", *small_rows._AMX_CPU})
+    monkeypatch.setattr(small_rows, "cpu_flags", lambda: everything)
+    assert small_rows._amx_cpu()
+    for missing in small_rows._AMX_CPU:
+        monkeypatch.setattr(small_rows, "cpu_flags", lambda missing=missing: everything - {missing})
+        assert not small_rows._amx_cpu(), missing

@@ -321,3 +321,52 @@ def test_a_stack_of_blocks_of_other_widths_is_refused() -> None:
         small_rows.EncoderStack((_weights(_randomised_block(48, 4)), _weights(_randomised_block(32, 4))))
     with pytest.raises(ValueError, match="at least one block"):
         small_rows.EncoderStack(())
+
+
+@pytest.mark.parametrize(("eps1", "eps2"), [(1e-5, 0.25), (0.25, 1e-5)], ids=["eps2-large", "eps1-large"])
+def test_each_layer_norm_uses_its_own_eps_where_eps_matters(eps1: float, eps2: float) -> None:
+    """Rows of variance ~1e-6 (below LN1's eps of 1e-5, so dropping eps scales them ~3x) and norms of different
+    eps: the native block must add each norm's own eps to the variance, as PyTorch does (float64 reference)."""
+    block = _randomised_block(48, 4)
+    block.norm1.eps, block.norm2.eps = eps1, eps2
+    x = torch.randn(3 * 5, 48) * 1e-3
+    with torch.no_grad():
+        reference = block.double()(x.double(), 5).float()
+    weights = _weights(block.float())
+    assert (weights.eps1, weights.eps2) == (eps1, eps2)
+    got = small_rows.encoder_block(x, 5, weights)
+    torch.testing.assert_close(got, reference, atol=2e-5, rtol=1e-5)
+
+
+@pytest.mark.parametrize(
+    "norm",
+    [
+        nn.LayerNorm(40),
+        nn.LayerNorm(40, bias=False),
+        nn.LayerNorm(40, elementwise_affine=False),
+    ],
+    ids=["affine", "scale-only", "no-affine"],
+)
+def test_packing_folds_every_kind_of_layer_norm_affine(norm: nn.LayerNorm) -> None:
+    """``PanelWeight.pack(linear, norm)`` multiplies normalised rows as ``linear(norm(x))``: with gamma and beta,
+    gamma alone (``bias=False``) or neither."""
+    torch.manual_seed(1)
+    layer = nn.Linear(40, 37)
+    with torch.no_grad():
+        if norm.weight is not None:
+            norm.weight.normal_(1.0, 0.5)
+        if norm.bias is not None:
+            norm.bias.normal_(0.0, 0.5)
+    x = torch.randn(6, 40) * 2 + 0.5
+    with torch.no_grad():
+        reference = layer.double()(norm.double()(x.double())).float()
+    packed = small_rows.PanelWeight.pack(layer.float(), norm.float())
+    normalised = F.layer_norm(x, (40,), eps=norm.eps)  # the centring and scaling the kernels do themselves
+    torch.testing.assert_close(small_rows.linear(normalised, packed), reference, atol=2e-5, rtol=1e-5)
+
+
+def test_a_residual_of_other_rows_is_refused() -> None:
+    """A residual with fewer rows than ``x`` would be read past its end by the kernel: it is an error."""
+    packed = small_rows.PanelWeight.pack(nn.Linear(16, 24))
+    with pytest.raises(ValueError, match="residual rows 2 != x rows 5"):
+        small_rows.linear(torch.randn(5, 16), packed, torch.randn(2, 24))
