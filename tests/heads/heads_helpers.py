@@ -1,4 +1,4 @@
-"""Sizes and data shared by the head tests: random contexts and real-looking expert trajectories."""
+"""Sizes and data shared by the head tests: random contexts, real-looking expert trajectories, randomised weights."""
 
 from __future__ import annotations
 
@@ -19,3 +19,13 @@ def expert_waypoints(batch: int, horizon: int = HORIZON, seed: int = 0) -> torch
     heading = heading0 + turn * torch.arange(horizon, dtype=torch.float32)
     steps = torch.stack([heading.cos(), heading.sin(), climb.expand(batch, horizon)], dim=-1)
     return steps.cumsum(dim=1)
+
+
+def randomised(module: torch.nn.Module, seed: int = 0) -> torch.nn.Module:
+    """``module`` in eval mode with non-zero weights everywhere (normal, std 0.15): the zero-initialised output
+    layers would make every velocity zero and hide every difference."""
+    gen = torch.Generator().manual_seed(seed)
+    with torch.no_grad():
+        for p in module.parameters():
+            p.copy_(torch.randn(p.shape, generator=gen) * 0.15)
+    return module.eval()

@@ -9,10 +9,11 @@ import pickle
 import numpy as np
 import pytest
 import torch
-from heads_helpers import CONTEXT_DIM, HORIZON, TINY, expert_waypoints
+from heads_helpers import CONTEXT_DIM, HORIZON, TINY, expert_waypoints, randomised
 
 from dynfly.heads import SplineDiTHead
 from dynfly.motion import bspline
+from dynfly.motion.losses import DynamicAwareLoss
 from dynfly.native import small_rows
 from dynfly.types import Intent
 
@@ -20,15 +21,6 @@ from dynfly.types import Intent
 FAST_ATOL = 1e-5
 #: bf16 weights vs fp32, relative to the output scale (bf16 keeps 8 mantissa bits, ~0.4% per rounding)
 BF16_RTOL = 5e-2
-
-
-def _randomised(head: SplineDiTHead, seed: int = 0) -> SplineDiTHead:
-    """Non-zero weights everywhere (the zero-initialised output layers would hide every difference)."""
-    gen = torch.Generator().manual_seed(seed)
-    with torch.no_grad():
-        for p in head.parameters():
-            p.copy_(torch.randn(p.shape, generator=gen) * 0.15)
-    return head.eval()
 
 
 def _intent(batch: int = 5, tokens: int | None = 3, seed: int = 1) -> Intent:
@@ -52,25 +44,51 @@ def test_pseudo_labels_are_the_pinv_fit() -> None:
     )
 
 
-def test_the_training_loss_is_flow_matching_on_the_pseudo_labels_plus_the_decoded_estimates_terms() -> None:
-    """``fm = mean((v - (C* - Z))^2)`` at ``X_tau = (1 - tau) Z + tau C*``, and the dynamic-aware terms of
-    ``Phi (Z + v)``, recomputed here from the same draws (noise first, then the flow times)."""
-    head = _randomised(SplineDiTHead(CONTEXT_DIM, HORIZON, **TINY)).train()
-    intent, expert = _intent(batch=4), expert_waypoints(4)
-    torch.manual_seed(0)
-    terms = head.loss(intent, expert)
+def _training_draws(expert: torch.Tensor) -> tuple[np.ndarray, torch.Tensor, ...]:
+    """What a training step of the default head (8 control points, degree 3) draws after ``torch.manual_seed(0)``,
+    recomputed: the basis ``Phi [T, N]``, the pseudo-labels ``C* [B, N, 3]``, the noise ``Z``, ``X_tau`` and the
+    flow times ``tau [B]``."""
     phi = bspline.basis_matrix(8, 3, HORIZON, dtype=torch.float64).numpy()
     c_star = torch.from_numpy(np.einsum("nt,btc->bnc", np.linalg.pinv(phi), expert.double().numpy())).float()
     torch.manual_seed(0)
     z = torch.randn_like(c_star)
-    tau = torch.rand(4)
-    x_tau = (1 - tau[:, None, None]) * z + tau[:, None, None] * c_star
+    tau = torch.rand(len(expert))
+    return phi, c_star, z, (1 - tau[:, None, None]) * z + tau[:, None, None] * c_star, tau
+
+
+def test_the_training_loss_is_flow_matching_on_the_pseudo_labels_plus_the_decoded_estimates_terms() -> None:
+    """``fm = mean((v - (C* - Z))^2)`` at ``X_tau = (1 - tau) Z + tau C*``, and the dynamic-aware terms of
+    ``Phi (Z + v)``, recomputed here from the same draws (noise first, then the flow times)."""
+    head = randomised(SplineDiTHead(CONTEXT_DIM, HORIZON, **TINY)).train()
+    intent, expert = _intent(batch=4), expert_waypoints(4)
+    torch.manual_seed(0)
+    terms = head.loss(intent, expert)
+    phi, c_star, z, x_tau, tau = _training_draws(expert)
     v = head.net(x_tau, tau, intent.context.mean(dim=1), intent.target)
     torch.testing.assert_close(terms["fm"], ((v - (c_star - z)) ** 2).mean(), atol=1e-5, rtol=1e-4)
     estimate = torch.einsum("tn,bnc->btc", torch.from_numpy(phi).float(), z + v)
     for name, value in head.dyn_loss.terms(estimate, expert, intent.target).items():
         torch.testing.assert_close(terms[name], value, atol=1e-5, rtol=1e-4)
     assert terms["fm"] > 0 and terms["pos"] > 0
+
+
+def test_the_dynamic_terms_of_the_decoded_estimate_train_the_network() -> None:
+    """With ``fm = 0`` the loss is the dynamic-aware terms of ``Phi (Z + v)``: its gradient reaches the network's
+    weights and equals the gradient of the same terms recomputed from the same draws."""
+    head = randomised(SplineDiTHead(CONTEXT_DIM, HORIZON, dyn_loss=DynamicAwareLoss(fm=0.0), **TINY)).train()
+    intent, expert = _intent(batch=4, tokens=None), expert_waypoints(4)
+    weight = head.net.out.weight
+    torch.manual_seed(0)
+    loss = head.loss(intent, expert)["loss"]
+    (grad,) = torch.autograd.grad(loss, weight)
+
+    phi, _, z, x_tau, tau = _training_draws(expert)
+    v = head.net(x_tau, tau, intent.context, intent.target)
+    estimate = torch.einsum("tn,bnc->btc", torch.from_numpy(phi).float(), z + v)
+    reference = head.dyn_loss.compute(estimate, expert, intent.target)["loss"]
+    (expected,) = torch.autograd.grad(reference, weight)
+    assert expected.abs().max() > 1e-4
+    torch.testing.assert_close(grad, expected, atol=1e-5, rtol=1e-4)
 
 
 def test_untrained_head_predicts_zero_velocity() -> None:
@@ -84,7 +102,7 @@ def test_untrained_head_predicts_zero_velocity() -> None:
 @pytest.mark.parametrize("conditioning", ["add", "adaln"])
 @pytest.mark.parametrize("solver", ["euler", "midpoint", "heun"])
 def test_fast_path_equals_eager_path(conditioning: str, solver: str) -> None:
-    head = _randomised(SplineDiTHead(CONTEXT_DIM, HORIZON, solver=solver, conditioning=conditioning, **TINY))
+    head = randomised(SplineDiTHead(CONTEXT_DIM, HORIZON, solver=solver, conditioning=conditioning, **TINY))
     intent, noise = _intent(), _noise()
     eager = head.generate_eager(intent, noise=noise)
     fast = head.generate(intent, noise=noise)
@@ -99,7 +117,7 @@ def test_fast_path_equals_eager_path(conditioning: str, solver: str) -> None:
 
 
 def test_velocity_method_is_one_network_forward() -> None:
-    head = _randomised(SplineDiTHead(CONTEXT_DIM, HORIZON, conditioning="adaln", **TINY))
+    head = randomised(SplineDiTHead(CONTEXT_DIM, HORIZON, conditioning="adaln", **TINY))
     intent, x = _intent(), _noise()
     tau = torch.tensor([0.0, 0.1, 0.5, 0.9, 1.0])
     context = intent.context.mean(dim=1)
@@ -111,7 +129,7 @@ def test_velocity_method_is_one_network_forward() -> None:
 
 @pytest.mark.parametrize("conditioning", ["add", "adaln"])
 def test_bf16_inference_is_close_to_fp32(conditioning: str) -> None:
-    head = _randomised(SplineDiTHead(CONTEXT_DIM, HORIZON, conditioning=conditioning, **TINY))
+    head = randomised(SplineDiTHead(CONTEXT_DIM, HORIZON, conditioning=conditioning, **TINY))
     intent, noise = _intent(), _noise()
     fp32 = head.generate(intent, noise=noise)
     head.inference_dtype = "bfloat16"
@@ -130,7 +148,7 @@ def test_bf16_inference_is_close_to_fp32(conditioning: str) -> None:
 def test_packed_bf16_network_keeps_its_token_input_and_output_layers_in_float32() -> None:
     """CPU inference copies in bf16 compute the 3-wide ``w_in`` / ``out`` and the final norm in float32 (PyTorch's
     bf16 CPU kernels are several times slower at those sizes); the condition and the blocks stay bf16."""
-    head = _randomised(SplineDiTHead(CONTEXT_DIM, HORIZON, **TINY))
+    head = randomised(SplineDiTHead(CONTEXT_DIM, HORIZON, **TINY))
     head.inference_dtype = "bfloat16"
     net = head.inference_net()
     if net.blocks[0]._packed is None:
@@ -149,7 +167,7 @@ def test_packed_bf16_network_keeps_its_token_input_and_output_layers_in_float32(
 
 @pytest.mark.skipif(not small_rows.bf16_available(), reason=f"native bf16 kernels: {small_rows.status()}")
 def test_bf16_few_rows_run_the_native_amx_blocks_and_stay_close_to_fp32(monkeypatch) -> None:
-    head = _randomised(SplineDiTHead(CONTEXT_DIM, HORIZON, **TINY))
+    head = randomised(SplineDiTHead(CONTEXT_DIM, HORIZON, **TINY))
     intent, noise = _intent(batch=2), _noise(batch=2)
     fp32 = head.generate_eager(intent, noise=noise)
     head.inference_dtype = "bfloat16"
@@ -170,7 +188,7 @@ def test_bf16_few_rows_run_the_native_amx_blocks_and_stay_close_to_fp32(monkeypa
 def test_few_rows_run_the_native_blocks_and_equal_the_eager_sampler(batch: int, monkeypatch) -> None:
     """Where it is the faster path (``small_rows.use_for``) the encoder blocks are one native call per step; the
     trajectories equal the eager sampler's, and the oneDNN path's, within the fast path's tolerance."""
-    head = _randomised(SplineDiTHead(CONTEXT_DIM, HORIZON, **TINY))
+    head = randomised(SplineDiTHead(CONTEXT_DIM, HORIZON, **TINY))
     intent, noise = _intent(batch=batch), _noise(batch=batch)
     calls = []
     fused = small_rows.encoder_stack
@@ -189,7 +207,7 @@ def test_few_rows_run_the_native_blocks_and_equal_the_eager_sampler(batch: int, 
 def test_caches_follow_weight_updates(tiny_batch) -> None:
     """After an optimiser step the cached time embeddings and the bf16 copy are rebuilt."""
     intent, expert = tiny_batch
-    head = _randomised(SplineDiTHead(CONTEXT_DIM, HORIZON, **TINY)).train()
+    head = randomised(SplineDiTHead(CONTEXT_DIM, HORIZON, **TINY)).train()
     noise = _noise(batch=8)
     head.generate(intent, noise=noise)
     head.inference_dtype = "bfloat16"
@@ -205,7 +223,7 @@ def test_caches_follow_weight_updates(tiny_batch) -> None:
         head.generate(intent, noise=noise), head.generate_eager(intent, noise=noise), atol=FAST_ATOL, rtol=0
     )
     # loading weights in place also refreshes the caches
-    other = _randomised(SplineDiTHead(CONTEXT_DIM, HORIZON, **TINY), seed=5)
+    other = randomised(SplineDiTHead(CONTEXT_DIM, HORIZON, **TINY), seed=5)
     head.load_state_dict(other.state_dict())
     torch.testing.assert_close(
         head.generate(intent, noise=noise), other.generate(intent, noise=noise), atol=FAST_ATOL, rtol=0
@@ -213,7 +231,7 @@ def test_caches_follow_weight_updates(tiny_batch) -> None:
 
 
 def test_token_context_is_pooled() -> None:
-    head = _randomised(SplineDiTHead(CONTEXT_DIM, HORIZON, **TINY))
+    head = randomised(SplineDiTHead(CONTEXT_DIM, HORIZON, **TINY))
     tokens = _intent(tokens=4)
     pooled = Intent(tokens.context.mean(dim=1), tokens.target)
     noise = _noise()
@@ -221,7 +239,7 @@ def test_token_context_is_pooled() -> None:
 
 
 def test_generation_is_deterministic_given_noise_and_random_without() -> None:
-    head = _randomised(SplineDiTHead(CONTEXT_DIM, HORIZON, **TINY))
+    head = randomised(SplineDiTHead(CONTEXT_DIM, HORIZON, **TINY))
     intent, noise = _intent(), _noise()
     torch.testing.assert_close(head.generate(intent, noise=noise), head.generate(intent, noise=noise))
     assert not torch.allclose(head.generate(intent), head.generate(intent))
@@ -232,7 +250,7 @@ def test_generation_in_train_mode_samples_with_dropout_off_on_every_path(monkeyp
     the reference sampler) sampled in the module's mode, so with dropout a train-mode call differed call to call."""
     import dynfly.heads.spline_dit as spline_dit_module
 
-    head = _randomised(SplineDiTHead(CONTEXT_DIM, HORIZON, **{**TINY, "dropout": 0.5}))
+    head = randomised(SplineDiTHead(CONTEXT_DIM, HORIZON, **{**TINY, "dropout": 0.5}))
     intent, noise = _intent(), _noise()
     expected = head.generate_eager(intent, noise=noise)  # eval mode
     head.train()
@@ -285,7 +303,7 @@ needs_cuda = pytest.mark.skipif(not torch.cuda.is_available(), reason="needs CUD
 @pytest.mark.parametrize("inference_dtype", ["float32", "bfloat16"])
 @pytest.mark.parametrize("conditioning", ["add", "adaln"])
 def test_cuda_graph_equals_the_fast_path(inference_dtype: str, conditioning: str) -> None:
-    head = _randomised(
+    head = randomised(
         SplineDiTHead(
             CONTEXT_DIM,
             HORIZON,
@@ -327,7 +345,7 @@ def test_the_captured_sampler_exports_so_it_reads_nothing_on_the_host(conditioni
         def forward(self, context: torch.Tensor, target: torch.Tensor, noise: torch.Tensor) -> torch.Tensor:
             return self.head.sample_control_points(context, target, noise, 3)
 
-    head = _randomised(SplineDiTHead(CONTEXT_DIM, HORIZON, conditioning=conditioning, solver=solver, **TINY))
+    head = randomised(SplineDiTHead(CONTEXT_DIM, HORIZON, conditioning=conditioning, solver=solver, **TINY))
     intent, noise = _intent(tokens=None), _noise()
     batch = torch.export.Dim("batch")
     with torch.no_grad():
@@ -346,7 +364,7 @@ def test_the_captured_sampler_exports_so_it_reads_nothing_on_the_host(conditioni
 
 @needs_cuda
 def test_fast_sampler_makes_no_host_synchronisation() -> None:
-    head = _randomised(SplineDiTHead(CONTEXT_DIM, HORIZON, conditioning="adaln", **TINY)).cuda()
+    head = randomised(SplineDiTHead(CONTEXT_DIM, HORIZON, conditioning="adaln", **TINY)).cuda()
     intent = _intent()
     intent = Intent(intent.context.cuda(), intent.target.cuda())
     noise = _noise().cuda()
@@ -360,7 +378,7 @@ def test_fast_sampler_makes_no_host_synchronisation() -> None:
 
 
 def test_copies_leave_the_inference_caches_behind() -> None:
-    head = _randomised(SplineDiTHead(CONTEXT_DIM, HORIZON, inference_dtype="bfloat16", **TINY))
+    head = randomised(SplineDiTHead(CONTEXT_DIM, HORIZON, inference_dtype="bfloat16", **TINY))
     intent, noise = _intent(), _noise()
     out = head.generate(intent, noise=noise)
     assert head._cast_net is not None and head._time_cache
@@ -374,14 +392,14 @@ def test_copies_leave_the_inference_caches_behind() -> None:
 def test_torch_compile_equals_the_eager_sampler(conditioning: str) -> None:
     """``torch_compile=True``: the compiled loop matches the eager reference in fp32, stays within bf16's rounding
     of it with bf16 weights, and follows weights loaded in place."""
-    head = _randomised(
+    head = randomised(
         SplineDiTHead(CONTEXT_DIM, HORIZON, conditioning=conditioning, torch_compile=True, **TINY)
     )
     intent, noise = _intent(), _noise()
     eager = head.generate_eager(intent, noise=noise)
     torch.testing.assert_close(head.generate(intent, noise=noise), eager, atol=FAST_ATOL, rtol=0)
     assert head._compiled_integrate is not None
-    other = _randomised(SplineDiTHead(CONTEXT_DIM, HORIZON, conditioning=conditioning, **TINY), seed=5)
+    other = randomised(SplineDiTHead(CONTEXT_DIM, HORIZON, conditioning=conditioning, **TINY), seed=5)
     head.load_state_dict(other.state_dict())
     torch.testing.assert_close(
         head.generate(intent, noise=noise), other.generate_eager(intent, noise=noise), atol=FAST_ATOL, rtol=0
@@ -406,8 +424,8 @@ def test_torch_compile_on_the_cpu_says_once_that_eager_is_faster_there(caplog) -
 def test_a_generate_under_autocast_leaves_the_plain_one_unchanged(inference_dtype: str) -> None:
     """The time embeddings cached by a call inside a bf16 autocast region are those of a plain call: the next
     plain generate equals a fresh head's bit for bit."""
-    head = _randomised(SplineDiTHead(CONTEXT_DIM, HORIZON, inference_dtype=inference_dtype, **TINY))
-    fresh = _randomised(SplineDiTHead(CONTEXT_DIM, HORIZON, inference_dtype=inference_dtype, **TINY))
+    head = randomised(SplineDiTHead(CONTEXT_DIM, HORIZON, inference_dtype=inference_dtype, **TINY))
+    fresh = randomised(SplineDiTHead(CONTEXT_DIM, HORIZON, inference_dtype=inference_dtype, **TINY))
     intent, noise = _intent(), _noise()
     with torch.autocast("cpu", dtype=torch.bfloat16):
         head.generate(intent, noise=noise)
@@ -417,7 +435,7 @@ def test_a_generate_under_autocast_leaves_the_plain_one_unchanged(inference_dtyp
 
 @pytest.mark.parametrize("inference_dtype", ["float32", "bfloat16"])
 def test_generate_returns_float32_waypoints_under_autocast(inference_dtype: str) -> None:
-    head = _randomised(SplineDiTHead(CONTEXT_DIM, HORIZON, inference_dtype=inference_dtype, **TINY))
+    head = randomised(SplineDiTHead(CONTEXT_DIM, HORIZON, inference_dtype=inference_dtype, **TINY))
     with torch.autocast("cpu", dtype=torch.bfloat16):
         out = head.generate(_intent(), steps=2, noise=_noise())
         eager = head.generate_eager(_intent(), steps=2, noise=_noise())
@@ -426,7 +444,7 @@ def test_generate_returns_float32_waypoints_under_autocast(inference_dtype: str)
 
 def test_pseudo_labels_and_the_training_decode_are_float32_under_autocast() -> None:
     """bf16-mixed training: the pseudo-label fit and the decode of ``Z + v`` stay float32 (and equal the plain fit)."""
-    head = _randomised(SplineDiTHead(CONTEXT_DIM, HORIZON, **TINY)).train()
+    head = randomised(SplineDiTHead(CONTEXT_DIM, HORIZON, **TINY)).train()
     expert = expert_waypoints(4) * 10
     plain = head.pseudo_labels(expert)
     with torch.autocast("cpu", dtype=torch.bfloat16):
@@ -445,7 +463,7 @@ def test_torch_compile_follows_a_shrinking_batch_without_recompiling_every_size(
     for inductor: graph capture and guards are Dynamo's in both."""
     from torch._dynamo.utils import counters
 
-    head = _randomised(SplineDiTHead(CONTEXT_DIM, HORIZON, torch_compile=True, **TINY))
+    head = randomised(SplineDiTHead(CONTEXT_DIM, HORIZON, torch_compile=True, **TINY))
     head.compile_backend = "eager"
 
     def check(batch: int) -> None:

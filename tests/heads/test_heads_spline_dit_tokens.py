@@ -5,22 +5,13 @@ from __future__ import annotations
 
 import pytest
 import torch
-from heads_helpers import CONTEXT_DIM, HORIZON, TINY
+from heads_helpers import CONTEXT_DIM, HORIZON, TINY, randomised
 
 from dynfly.heads import SplineDiTHead
 from dynfly.heads.spline_dit_net import SplineDiT
 from dynfly.types import Intent
 
 N_CTRL = 8
-
-
-def _randomised(module: torch.nn.Module, seed: int = 0) -> torch.nn.Module:
-    """Non-zero weights everywhere (the zero-initialised output layers would hide every difference)."""
-    gen = torch.Generator().manual_seed(seed)
-    with torch.no_grad():
-        for p in module.parameters():
-            p.copy_(torch.randn(p.shape, generator=gen) * 0.15)
-    return module.eval()
 
 
 def _intent(batch: int = 4) -> Intent:
@@ -37,7 +28,7 @@ def test_noise_of_any_float_dtype_is_integrated_in_float32(sampler: str) -> None
     """Noise passed on as given (``.to(device)`` without ``dtype``) kept its dtype through the sampler: float64 noise
     gave float64 waypoints, bf16 noise a bf16 state rounded at every step. Float32 out; float64 noise plans as its
     float32 copy, bf16 noise as its (exact) float32 upcast."""
-    head = _randomised(SplineDiTHead(CONTEXT_DIM, HORIZON, n_ctrl=N_CTRL, **TINY))
+    head = randomised(SplineDiTHead(CONTEXT_DIM, HORIZON, n_ctrl=N_CTRL, **TINY))
     run = getattr(head, sampler)
     intent, z = _intent(), _noise()
     single = run(intent, noise=z)
@@ -55,7 +46,7 @@ def test_control_point_tokens_carry_their_position_embeddings(conditioning: str)
     """``z_j = W_in x_j + p_j``: without ``+ self.pos`` the encoder saw an unordered set of control points (the first
     and the last, start and end of the trajectory, were interchangeable): permuting the tokens only permuted the
     velocities, and ``net.pos`` had no effect."""
-    net = _randomised(
+    net = randomised(
         SplineDiT(CONTEXT_DIM, N_CTRL, hidden_dim=32, depth=2, heads=4, conditioning=conditioning)
     )
     intent, x = _intent(), _noise()
