@@ -16,6 +16,10 @@ _NUMBER = re.compile(r"(?:(?<![\w.])[-+])?(?:\d+(?:\.\d+)?|\.\d+)")
 
 def tokenize(text: str, length: int = 48, vocab: int = 1024) -> np.ndarray:
     """``int64 [length]``: crc32 hash of each lower-cased word into ``1..vocab-1``, 0-padded / truncated."""
+    if vocab < 2 or length < 0:
+        raise ValueError(
+            f"tokenize: vocab must be >= 2 (0 pads) and length >= 0, got vocab={vocab}, length={length}"
+        )
     ids = [1 + zlib.crc32(w.encode()) % (vocab - 1) for w in _WORD.findall(text.lower())][:length]
     out = np.zeros(length, dtype=np.int64)
     out[: len(ids)] = ids

@@ -89,6 +89,9 @@ class WorldConfig:
         lo, hi = (float(v) for v in self.path_length) if len(self.path_length) == 2 else (math.nan, math.nan)
         if not 20.0 <= lo < hi:
             fail("path_length", list(self.path_length), "must be [min, max] with 20 <= min < max (metres)")
+        for name, pair in (("block", self.block), ("street", self.street)):
+            if len(pair) != 2 or not 0 < pair[0] <= pair[1]:
+                fail(name, list(pair), "must be [min, max] with 0 < min <= max (metres)")
         reach = (
             0.8 * self.map_size * math.sqrt(2.0)
         )  # longest start-to-target distance the map offers, with margins
@@ -109,10 +112,8 @@ class WorldConfig:
             n = self.episodes.get(split, 0)
             if not isinstance(n, int) or isinstance(n, bool) or n < 1:
                 fail(f"episodes.{split}", n, "every split needs a positive integer number of episodes")
-        if self.resolution < 2:
-            fail("resolution", self.resolution, "views need at least 2x2 pixels")
-        if not 0 < self.block[0] <= self.block[1] or not 0 < self.street[0] <= self.street[1]:
-            fail("block/street", (self.block, self.street), "must be (min, max) with 0 < min <= max")
+        if isinstance(self.resolution, bool) or not isinstance(self.resolution, int) or self.resolution < 2:
+            fail("resolution", self.resolution, "views need an integer of at least 2 pixels a side")
         if self.street[0] < 4 * self.drone_radius + 6.0:
             fail("street", list(self.street), "streets narrower than ~8 m leave no free flight corridor")
         if self.stop_distance <= 0:

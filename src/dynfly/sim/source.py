@@ -15,6 +15,7 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 
+from dynfly.checks import count
 from dynfly.console import progress_bar
 from dynfly.data.cache import ArrayCache
 from dynfly.data.episode import Episode, EpisodeDataset
@@ -121,7 +122,7 @@ class EmbeddedSource:
             map_size=float(map_size),
             path_length=tuple(float(v) for v in path_length),
             episodes=None if episodes is None else {str(k): v for k, v in dict(episodes).items()},
-            resolution=int(resolution),
+            resolution=resolution,
             block=tuple(float(v) for v in block),
             street=tuple(float(v) for v in street),
             stop_distance=float(stop_distance),
@@ -129,7 +130,8 @@ class EmbeddedSource:
         )
         self.cache = ArrayCache(root, self.config.key(), prefix="embedded")
         self.progress = progress
-        self.instruction_length, self.vocab = instruction_length, vocab
+        self.instruction_length = count("data.source.instruction_length", instruction_length, 1)
+        self.vocab = count("data.source.vocab", vocab, 2)  # word ids 1..vocab-1, 0 pads
         self._cities: list[City] | None = None
         self._splits: dict[str, list[Episode]] | None = None
         self.generation_seconds: float | None = None
