@@ -177,7 +177,7 @@ def print_aggregate(result: Aggregate, console: Any = None) -> None:
     expected = "?" if status.expected is None else str(len(status.expected))
     console.print(f"[bold]{len(status.done)}[/bold] of {expected} jobs finished in {result.sweep_dir}")
     for overrides in status.missing:
-        console.print(f"  [yellow]missing[/yellow] {' '.join(overrides)}")
+        console.print(f"  [yellow]missing[/yellow] {escape(' '.join(overrides))}")
     for job in status.failed:
         overrides = " ".join(job.overrides) if job.overrides_known else "(overrides unknown)"
         console.print(f"  [red]failed[/red]  {escape(f'{overrides}  ({job.status}; {job.path})')}")
@@ -187,7 +187,7 @@ def print_aggregate(result: Aggregate, console: Any = None) -> None:
             f"{escape(f'(left out; {job.path})')}"
         )
     for job in status.duplicates:
-        console.print(f"  [dim]superseded by a later run[/dim] {job.path}")
+        console.print(f"  [dim]superseded by a later run[/dim] {escape(str(job.path))}")
     finished = list(status.done.values())
     open_loop = without_closed_loop(finished)
     if open_loop:

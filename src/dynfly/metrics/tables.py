@@ -135,7 +135,20 @@ def _md_escape(text: str) -> str:
     return text.replace("|", "\\|")
 
 
-_LATEX_SPECIAL = {"&": r"\&", "%": r"\%", "$": r"\$", "#": r"\#", "_": r"\_", "{": r"\{", "}": r"\}"}
+_LATEX_SPECIAL = {
+    "&": r"\&",
+    "%": r"\%",
+    "$": r"\$",
+    "#": r"\#",
+    "_": r"\_",
+    "{": r"\{",
+    "}": r"\}",
+    "\\": r"\textbackslash{}",
+    "~": r"\textasciitilde{}",
+    "^": r"\textasciicircum{}",
+    "[": "{[}",  # a row starting with [ would read as the optional argument of the previous row's \\
+    "]": "{]}",
+}
 
 
 def _tex(text: str) -> str:
@@ -248,26 +261,29 @@ def _csv_float(value: Any) -> str:
 def to_rich(table: ResultTable, difficulties: Sequence[str] | None = None) -> Any:
     """A ``rich.table.Table`` of ``table`` (best values bold): every column, or those of ``difficulties`` alone
     (e.g. ``("full",)``)."""
+    from rich.markup import escape
     from rich.table import Table
 
     if difficulties is not None:
         table = replace(table, columns=[c for c in table.columns if c[1] in difficulties])
     with_split = _several_splits(table)
     split = _title_split(table)
-    out = Table(title=f"{table.title} — {split}" if split else table.title)
+    out = Table(title=escape(f"{table.title} — {split}" if split else table.title))
     labels = [row.label for block in table.blocks for row in block.rows]
     # the row names stay readable however many columns share the rest of the width
     out.add_column("Method", style="bold", min_width=min(max(map(len, labels), default=6), 32))
     for column in table.columns:
-        out.add_column(column_header(column, with_split).replace(" ", "\n", 1), justify="right")
+        out.add_column(escape(column_header(column, with_split).replace(" ", "\n", 1)), justify="right")
     for b, block in enumerate(table.blocks):
-        out.add_row(f"[italic]{block.title}[/italic]", *([""] * len(table.columns)), end_section=False)
+        out.add_row(
+            f"[italic]{escape(block.title)}[/italic]", *([""] * len(table.columns)), end_section=False
+        )
         for r, row in enumerate(block.rows):
             cells = [
                 cell_text(row.cells.get(c, Cell()), c[2], bold=("[bold]", "[/bold]")) for c in table.columns
             ]
             last = r == len(block.rows) - 1 and b < len(table.blocks) - 1
-            out.add_row(row.label, *cells, end_section=last)
+            out.add_row(escape(row.label), *cells, end_section=last)  # labels hold [key=value] overrides
     return out
 
 
