@@ -175,7 +175,9 @@ def print_aggregate(result: Aggregate, console: Any = None) -> None:
         print_within_width(console, lambda kept, table=table: to_rich(table, kept), markdown, levels)
     status = result.status
     expected = "?" if status.expected is None else str(len(status.expected))
-    console.print(f"[bold]{len(status.done)}[/bold] of {expected} jobs finished in {result.sweep_dir}")
+    console.print(
+        f"[bold]{len(status.done)}[/bold] of {expected} jobs finished in {escape(str(result.sweep_dir))}"
+    )
     for overrides in status.missing:
         console.print(f"  [yellow]missing[/yellow] {escape(' '.join(overrides))}")
     for job in status.failed:
@@ -211,4 +213,6 @@ def print_aggregate(result: Aggregate, console: Any = None) -> None:
         )
         for command in result.rerun:
             console.print("  " + shlex.join(command), soft_wrap=True, markup=False, highlight=False)
-    console.print(f"tables written to {result.written[0].parent}" if result.written else "nothing written")
+    console.print(
+        f"tables written to {escape(str(result.written[0].parent))}" if result.written else "nothing written"
+    )

@@ -122,6 +122,7 @@ class Report:
 
     def print_table(self, console: Any = None) -> None:
         """The rows as a rich table, one group per section."""
+        from rich.markup import escape
         from rich.table import Table
 
         from dynfly.console import wide_console
@@ -145,15 +146,15 @@ class Report:
             last = r.section
             if r.status != "ok":
                 style = "dim" if r.status == "skipped" else "red"
-                text = f"[{style}]{r.status}: {r.note[:120]}[/{style}]"
-                table.add_row(section, r.name, "-", text, "", "", _fmt_target(r.target), "")
+                text = f"[{style}]{r.status}: {escape(r.note[:120])}[/{style}]"
+                table.add_row(section, escape(r.name), "-", text, "", "", _fmt_target(r.target), "")
                 continue
             mark = {True: "[green]yes[/green]", False: "[red]no[/red]", None: ""}[r.passed]
             table.add_row(
                 section,
-                r.name,
+                escape(r.name),
                 f"{_fmt(r.value)} {r.unit}",
-                r.peer,
+                escape(r.peer),
                 "" if r.peer_value is None else f"{_fmt(r.peer_value)} {r.unit}",
                 "" if r.ratio is None else f"{r.ratio:.3g}",
                 _fmt_target(r.target),
@@ -162,7 +163,7 @@ class Report:
         console.print(table)
         notes = [f"{r.name}: {r.note}" for r in self.rows if r.note and r.status == "ok"]
         for n in notes:
-            console.print(f"[dim]- {n}[/dim]")
+            console.print(f"[dim]- {escape(n)}[/dim]")
 
 
 def machine_meta(mode: str) -> dict[str, Any]:

@@ -13,6 +13,7 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
+from rich.markup import escape
 from rich.table import Table
 
 from dynfly.console import wide_console
@@ -37,15 +38,15 @@ def options_table(listing: list[Row]) -> Table:
         table.add_column(column, overflow="fold")
     for row in listing:
         option = row.option
-        table.add_row(
+        cells = (
             option.group,
             option.name,
             option.source,
             option.plugin.name if option.plugin else "",
             row.target or "",
             short_path(option.file),
-            f"[red]{row.note}[/red]" if row.note else "",
         )
+        table.add_row(*map(escape, cells), f"[red]{escape(row.note)}[/red]" if row.note else "")
     return table
 
 
@@ -80,13 +81,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     roots = ", ".join(f"{root} ({source})" for root, source in plugin_roots()) or "none"
     # messages hold paths: soft wrap keeps them whole for copying
     console.print(
-        f"plugin roots: {roots}; installed plugins: entry-point group 'dynfly.plugins'", soft_wrap=True
+        escape(f"plugin roots: {roots}; installed plugins: entry-point group 'dynfly.plugins'"),
+        soft_wrap=True,
     )
     found = problems(discovery, listing, args.check)
     for message in found:
-        console.print(f"[red]problem:[/red] {message}", highlight=False, soft_wrap=True)
+        console.print(f"[red]problem:[/red] {escape(message)}", highlight=False, soft_wrap=True)
     if args.check and not found:
-        console.print(check_passed(discovery, listing), highlight=False, soft_wrap=True)
+        console.print(escape(check_passed(discovery, listing)), highlight=False, soft_wrap=True)
     return 1 if args.check and found else 0
 
 
