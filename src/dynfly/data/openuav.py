@@ -204,6 +204,12 @@ class OpenUAVSource:
         skipped_entries = self._malformed.get(key, 0)
         if key == "val" and self._holding_out() and not entries:
             n = len({rel for rel, _ in self._file_entries("train")})
+            unreadable = self._malformed.get("train", 0)
+            if n == 0 and unreadable:
+                raise ConfigError(
+                    f"data.source.val_holdout={self.val_holdout}: nothing to hold out, none of the {unreadable} "
+                    "training entries could be read (each is named in the warnings above)"
+                )
             raise ConfigError(
                 f"data.source.val_holdout={self.val_holdout} holds out none of the {n} training episodes "
                 f"(round({self.val_holdout} x {n}) = 0, and one is always kept for training): raise it, or name "

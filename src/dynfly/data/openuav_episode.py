@@ -248,13 +248,17 @@ def view_files(folder: Path, image_index: np.ndarray, view: str) -> list[Path]:
 
 
 def resize_area(views: np.ndarray, size: tuple[int, int]) -> np.ndarray:
-    """``uint8 [N, H, W]`` or ``[N, H, W, C]`` -> the same at ``size`` (area averaging; nearest when upsampling)."""
+    """``uint8 [N, H, W]`` or ``[N, H, W, C]`` -> the same at ``size``: area averaging along a side that shrinks,
+    nearest along one that grows."""
     if views.shape[1:3] == tuple(size):
         return views
     x = torch.from_numpy(views.astype(np.float32))
     x = x.unsqueeze(1) if x.dim() == 3 else x.permute(0, 3, 1, 2)
-    grow = size[0] > x.shape[-2] or size[1] > x.shape[-1]
-    x = F.interpolate(x, size=size, mode="nearest") if grow else F.adaptive_avg_pool2d(x, size)
+    height, width = x.shape[-2:]
+    if size[0] > height or size[1] > width:  # nearest along the growing sides first (the others kept)
+        x = F.interpolate(x, size=(max(size[0], height), max(size[1], width)), mode="nearest")
+    if tuple(x.shape[-2:]) != tuple(size):
+        x = F.adaptive_avg_pool2d(x, size)
     x = x[:, 0] if views.ndim == 3 else x.permute(0, 2, 3, 1)
     return x.round().clamp(0, 255).to(torch.uint8).numpy()
 
