@@ -140,7 +140,8 @@ def export(
     args = check_arguments(out, format, steps, tokens, opset)
     check_steps_apply(layer.head, args.steps)
     make_parent(args.out)
-    layer = copy.deepcopy(layer).cpu().eval()  # the caller's layer stays where and as it was
+    # float32, as dynfly.json says; the caller's layer stays where and as it was
+    layer = copy.deepcopy(layer).cpu().float().eval()
     ns = noise_shape(layer.head)
     head = layer.head.requires_grad_(False)  # the file's outputs need no autograd
     # the eager sampler's fast paths stay out of the file

@@ -61,7 +61,7 @@ def test_gate_starts_near_zero(batch):
     sem = fe.semantic(batch[schema.SEMANTIC], batch[schema.DEPTH])
     geo = fe.geometry(lift_depth(batch[schema.DEPTH], fe.rotations), batch[schema.DEPTH])
     out_a = fe.align(sem, geo)
-    out_b = fe.align(sem, geo + 1.0)
+    out_b = fe.align(sem, torch.randn_like(geo))  # other geometry (a constant shift the norms would remove)
     torch.testing.assert_close(out_a, out_b)
     assert (
         float(SpatialFlyFrontEnd(context_dim=32, hidden_dim=32).align.gate.detach().abs().max())
