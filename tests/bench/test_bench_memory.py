@@ -9,7 +9,13 @@ import torch
 from dynfly.bench import memory
 from dynfly.bench.settings import BenchSettings
 
-RESULT = {"peak_rss": 300e6, "before_rss": 100e6, "delta": 200e6, "cuda_peak": None, "call_peak": True}
+RESULT = {
+    "peak_rss": 300e6,
+    "before_rss": 100e6,
+    "delta": 200e6,
+    "cuda_peak": None,
+    "delta_is_the_calls_own": True,
+}
 
 
 @pytest.mark.parametrize("subprocess", [True, False])
@@ -49,7 +55,7 @@ def test_measure_job_delta_is_the_calls_peak_over_the_pre_call_rss(monkeypatch) 
         "before_rss": 100e6,
         "delta": 300e6,
         "cuda_peak": None,  # a CPU job on a CUDA machine has no CUDA peak
-        "call_peak": True,
+        "delta_is_the_calls_own": True,
     }
 
 
@@ -61,7 +67,7 @@ def test_measure_job_peaks_never_fall_below_the_rss_after_the_call(monkeypatch) 
 
 def test_an_unreset_peak_is_said_to_hold_earlier_highs(monkeypatch) -> None:
     monkeypatch.setattr(
-        memory, "measure_job", lambda job, s: {**RESULT, "call_peak": False}
+        memory, "measure_job", lambda job, s: {**RESULT, "delta_is_the_calls_own": False}
     )  # a peak that could not be restarted
     rows = memory.run(BenchSettings.smoke_run(memory_subprocess=False))
     assert all(
@@ -78,7 +84,9 @@ def test_the_in_process_delta_is_not_an_earlier_peak() -> None:
     block[:: 1 << 12] = b"x" * len(block[:: 1 << 12])  # touch every page: resident
     del block
     result = memory.measure_job("sample_batch1", BenchSettings.smoke_run())
-    assert result["call_peak"] is True and result["delta"] < 100e6 and result["peak_rss"] >= 400e6
+    assert (
+        result["delta_is_the_calls_own"] is True and result["delta"] < 100e6 and result["peak_rss"] >= 400e6
+    )
 
 
 def test_peak_rss_is_in_bytes() -> None:

@@ -91,15 +91,16 @@ BYTE_FIELDS: tuple[str, ...] = ("peak_rss", "before_rss", "delta", "cuda_peak")
 
 
 def measure_job(job: str, s: BenchSettings) -> dict[str, float | bool | None]:
-    """Build the job, then run it once and read the peaks (:data:`BYTE_FIELDS`, bytes); ``call_peak`` says
-    whether ``delta`` is the call's own (the process's peak could be restarted before it)."""
+    """Build the job, then run it once and read the peaks (:data:`BYTE_FIELDS`, bytes);
+    ``delta_is_the_calls_own`` says whether ``delta`` is the call's own (the process's peak could be restarted
+    before it)."""
     fn, device = _prepare(job, s)
     on_cuda = device.type == "cuda"
     if on_cuda:
         torch.cuda.synchronize(device)
         torch.cuda.reset_peak_memory_stats(device)
     built_peak = peak_rss_bytes()  # imports, model and inputs
-    call_peak_only = reset_peak_rss()
+    delta_is_the_calls_own = reset_peak_rss()
     before = rss_bytes()
     fn()
     cuda_peak = None
@@ -112,7 +113,7 @@ def measure_job(job: str, s: BenchSettings) -> dict[str, float | bool | None]:
         "before_rss": float(before),
         "delta": float(call_peak - before),
         "cuda_peak": cuda_peak,
-        "call_peak": call_peak_only,
+        "delta_is_the_calls_own": delta_is_the_calls_own,
     }
 
 
@@ -158,9 +159,10 @@ def run(s: BenchSettings) -> list[Row]:
         result = run_job_subprocess(job, s) if s.memory_subprocess else measure_job(job, s)
         value = result["peak_rss"] if s.memory_subprocess else result["delta"]
         details: dict = {f"{k}_mb": None if result[k] is None else result[k] / 1e6 for k in BYTE_FIELDS}
-        details["measured_in"], details["delta_is_the_calls_own"] = how, bool(result["call_peak"])
+        own = bool(result["delta_is_the_calls_own"])
+        details["measured_in"], details["delta_is_the_calls_own"] = how, own
         note = f"delta over pre-call RSS {details['delta_mb']:.1f} MB ({how})"
-        if not result["call_peak"]:
+        if not own:
             note += "; the process's peak could not be restarted: the delta may hold earlier highs"
         rows.append(
             Row(
